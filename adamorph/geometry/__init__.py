@@ -1,0 +1,189 @@
+"""The one rotation toolkit (NumPy side; the differentiable twin lives in ``geometry.torch``).
+
+Conventions, fixed for the whole project:
+
+* Rotation matrices act on column vectors: ``v_world = R @ v_local``. Arrays are ``(..., 3, 3)``.
+* Quaternions are named by their order, always: ``*_wxyz`` (MuJoCo) or ``*_xyzw`` (SciPy, Rerun,
+  Foxglove). No function here takes an "unnamed" quaternion.
+* 6D rotation (Zhou et al., CVPR 2019) = the first two *columns* of R, stored
+  ``[R00, R10, R20, R01, R11, R21]`` (column 0 then column 1).
+* exp/log are the SO(3) exponential and logarithm in axis-angle (rotation-vector) form.
+
+SciPy's ``Rotation`` does the batched conversions (it is vectorised C); we hand-write only the
+pieces SciPy lacks (6D, Gram-Schmidt) or where the matrix<->matrix path through SciPy's quaternion
+round trip would cost precision or speed (relative rotations are plain matmuls).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+__all__ = [
+    "matrix_to_quat_xyzw",
+    "matrix_to_quat_wxyz",
+    "quat_xyzw_to_matrix",
+    "quat_wxyz_to_matrix",
+    "quat_xyzw_to_wxyz",
+    "quat_wxyz_to_xyzw",
+    "axis_angle_to_matrix",
+    "matrix_to_axis_angle",
+    "so3_exp",
+    "so3_log",
+    "euler_to_matrix",
+    "matrix_to_rot6d",
+    "rot6d_to_matrix",
+    "gram_schmidt",
+    "geodesic_angle",
+    "slerp_resample",
+    "rotation_between",
+    "wahba",
+]
+
+
+def _flat(mats: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
+    mats = np.asarray(mats, dtype=np.float64)
+    return mats.reshape(-1, 3, 3), mats.shape[:-2]
+
+
+def matrix_to_quat_xyzw(mats: np.ndarray) -> np.ndarray:
+    flat, lead = _flat(mats)
+    if flat.shape[0] == 0:
+        return np.zeros(lead + (4,))
+    return Rotation.from_matrix(flat).as_quat(canonical=False).reshape(lead + (4,))
+
+
+def matrix_to_quat_wxyz(mats: np.ndarray) -> np.ndarray:
+    return quat_xyzw_to_wxyz(matrix_to_quat_xyzw(mats))
+
+
+def quat_xyzw_to_matrix(quat_xyzw: np.ndarray) -> np.ndarray:
+    quat_xyzw = np.asarray(quat_xyzw, dtype=np.float64)
+    lead = quat_xyzw.shape[:-1]
+    flat = quat_xyzw.reshape(-1, 4)
+    if flat.shape[0] == 0:
+        return np.zeros(lead + (3, 3))
+    return Rotation.from_quat(flat).as_matrix().reshape(lead + (3, 3))
+
+
+def quat_wxyz_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
+    return quat_xyzw_to_matrix(quat_wxyz_to_xyzw(quat_wxyz))
+
+
+def quat_xyzw_to_wxyz(quat_xyzw: np.ndarray) -> np.ndarray:
+    return np.roll(np.asarray(quat_xyzw), 1, axis=-1)
+
+
+def quat_wxyz_to_xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
+    return np.roll(np.asarray(quat_wxyz), -1, axis=-1)
+
+
+def axis_angle_to_matrix(rotvec: np.ndarray) -> np.ndarray:
+    rotvec = np.asarray(rotvec, dtype=np.float64)
+    lead = rotvec.shape[:-1]
+    flat = rotvec.reshape(-1, 3)
+    if flat.shape[0] == 0:
+        return np.zeros(lead + (3, 3))
+    return Rotation.from_rotvec(flat).as_matrix().reshape(lead + (3, 3))
+
+
+def matrix_to_axis_angle(mats: np.ndarray) -> np.ndarray:
+    flat, lead = _flat(mats)
+    if flat.shape[0] == 0:
+        return np.zeros(lead + (3,))
+    return Rotation.from_matrix(flat).as_rotvec().reshape(lead + (3,))
+
+
+# exp/log are the same maps as axis-angle<->matrix; the Lie-group names are kept because the paper
+# (and the dead-reckoning code) is written with them.
+so3_exp = axis_angle_to_matrix
+so3_log = matrix_to_axis_angle
+
+
+def euler_to_matrix(angles_deg: np.ndarray, order: str) -> np.ndarray:
+    """Intrinsic Euler angles in degrees, ``order`` as written in a BVH CHANNELS line (e.g. "ZXY").
+
+    BVH applies the channels left to right as intrinsic rotations: R = R_first @ R_second @ R_third,
+    which is SciPy's upper-case (intrinsic) convention.
+    """
+    angles_deg = np.asarray(angles_deg, dtype=np.float64)
+    lead = angles_deg.shape[:-1]
+    flat = angles_deg.reshape(-1, 3)
+    if flat.shape[0] == 0:
+        return np.zeros(lead + (3, 3))
+    return Rotation.from_euler(order.upper(), flat, degrees=True).as_matrix().reshape(lead + (3, 3))
+
+
+def matrix_to_rot6d(mats: np.ndarray) -> np.ndarray:
+    mats = np.asarray(mats)
+    return np.concatenate([mats[..., :, 0], mats[..., :, 1]], axis=-1)
+
+
+def gram_schmidt(col0: np.ndarray, col1: np.ndarray) -> np.ndarray:
+    """Orthonormal frame from two (not necessarily orthonormal) columns; returns (..., 3, 3)."""
+    b0 = col0 / np.linalg.norm(col0, axis=-1, keepdims=True)
+    b1 = col1 - np.sum(b0 * col1, axis=-1, keepdims=True) * b0
+    b1 = b1 / np.linalg.norm(b1, axis=-1, keepdims=True)
+    b2 = np.cross(b0, b1)
+    return np.stack([b0, b1, b2], axis=-1)
+
+
+def rot6d_to_matrix(rot6d: np.ndarray) -> np.ndarray:
+    rot6d = np.asarray(rot6d, dtype=np.float64)
+    return gram_schmidt(rot6d[..., 0:3], rot6d[..., 3:6])
+
+
+def orthonormalize(mats: np.ndarray) -> np.ndarray:
+    """Project near-rotations back onto SO(3) by Gram-Schmidt on the first two columns."""
+    return gram_schmidt(mats[..., :, 0], mats[..., :, 1])
+
+
+def geodesic_angle(mats_a: np.ndarray, mats_b: np.ndarray) -> np.ndarray:
+    """Angle (rad) of R_a^T R_b, computed from the trace (clipped for round-off)."""
+    rel_trace = np.einsum("...ij,...ij->...", mats_a, mats_b)
+    return np.arccos(np.clip((rel_trace - 1.0) * 0.5, -1.0, 1.0))
+
+
+def slerp_resample(mats: np.ndarray, src_times: np.ndarray, dst_times: np.ndarray) -> np.ndarray:
+    """SLERP a (T, ..., 3, 3) rotation track from ``src_times`` to ``dst_times`` (seconds).
+
+    All trailing joints are interpolated at once: SciPy's Slerp handles one track, so joints are
+    folded into a loop of at most a few dozen tracks, each fully vectorised over time.
+    """
+    mats = np.asarray(mats, dtype=np.float64)
+    n_src = mats.shape[0]
+    inner = mats.shape[1:-2]
+    tracks = mats.reshape(n_src, -1, 3, 3)
+    dst_times = np.clip(dst_times, src_times[0], src_times[-1])
+    out = np.empty((len(dst_times), tracks.shape[1], 3, 3))
+    for j in range(tracks.shape[1]):
+        out[:, j] = Slerp(src_times, Rotation.from_matrix(tracks[:, j]))(dst_times).as_matrix()
+    return out.reshape((len(dst_times),) + inner + (3, 3))
+
+
+def rotation_between(src_dirs: np.ndarray, dst_dirs: np.ndarray) -> np.ndarray:
+    """Smallest rotation(s) taking unit direction ``src`` onto ``dst`` (the 'swing')."""
+    src = np.asarray(src_dirs, dtype=np.float64)
+    dst = np.asarray(dst_dirs, dtype=np.float64)
+    src = src / np.linalg.norm(src, axis=-1, keepdims=True)
+    dst = dst / np.linalg.norm(dst, axis=-1, keepdims=True)
+    axis = np.cross(src, dst)
+    sin = np.linalg.norm(axis, axis=-1, keepdims=True)
+    cos = np.sum(src * dst, axis=-1, keepdims=True)
+    angle = np.arctan2(sin, cos)
+    # Antiparallel: any axis orthogonal to src works; pick the one from the least aligned basis axis.
+    fallback = np.cross(src, np.eye(3)[np.argmin(np.abs(src), axis=-1)])
+    axis = np.where(sin > 1e-9, axis, fallback)
+    axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
+    return axis_angle_to_matrix(axis * angle)
+
+
+def wahba(src_dirs: np.ndarray, dst_dirs: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Rotation R minimising sum_k w_k |R src_k - dst_k|^2 (Kabsch/SVD), for (K, 3) inputs, K >= 2."""
+    src = np.asarray(src_dirs, dtype=np.float64)
+    dst = np.asarray(dst_dirs, dtype=np.float64)
+    w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=np.float64)
+    cov = (dst * w[:, None]).T @ src
+    u, _, vt = np.linalg.svd(cov)
+    d = np.sign(np.linalg.det(u @ vt))
+    return u @ np.diag([1.0, 1.0, d]) @ vt

@@ -1,0 +1,275 @@
+"""A fast BVH reader: hierarchy, channels in the order the file writes them, and batched FK.
+
+Why our own: pybvh (the maintained PyPI reader) refuses position channels on non-root joints,
+which every Bandai Namco file has (6 channels per joint), and the older ``bvh`` package parses
+frame by frame in Python. Here the MOTION block is parsed in one C call (``np.fromstring``) and
+all Euler conversions and FK are vectorised over frames.
+"""
+
+from __future__ import annotations
+
+from adamorph.errors import InputError
+
+import re
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from adamorph import geometry as geo
+
+_POSITION_AXES = {"xposition": 0, "yposition": 1, "zposition": 2}
+_ROTATION_AXES = {"xrotation": "X", "yrotation": "Y", "zrotation": "Z"}
+MAX_FRAMES = 10_000_000  # beyond this a header is corrupt, not a long capture
+MAX_JOINTS = 1_000
+
+
+class BVHError(InputError):
+    """A BVH file cannot be read; the message names the file and the problem."""
+
+
+@dataclass
+class BVHSkeleton:
+    names: list[str]
+    parents: list[int]
+    offsets: np.ndarray  # (J, 3) in file units, parent frame
+    channels: list[list[str]]  # per joint, lower-case channel names in file order
+    end_sites: dict[int, np.ndarray] = field(default_factory=dict)  # joint -> End Site offset
+
+    @property
+    def num_channels(self) -> int:
+        return sum(len(c) for c in self.channels)
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def children(self, joint: int) -> list[int]:
+        return [j for j, p in enumerate(self.parents) if p == joint]
+
+
+@dataclass
+class BVHMotion:
+    path: str
+    skeleton: BVHSkeleton
+    frame_time: float
+    values: np.ndarray  # (T, C) raw channel values, file units / degrees
+
+    @property
+    def fps(self) -> float:
+        return 1.0 / self.frame_time
+
+    @property
+    def num_frames(self) -> int:
+        return self.values.shape[0]
+
+    def local_transforms(self) -> tuple[np.ndarray, np.ndarray]:
+        """Local rotations (T, J, 3, 3) and translations (T, J, 3), file units.
+
+        Position channels, where present, replace the OFFSET (the BVH convention for a root, and
+        what 6-channel rigs such as Bandai Namco's mean: their values repeat the offset).
+        """
+        skel = self.skeleton
+        num_frames, num_joints = self.num_frames, len(skel.names)
+        rotations = np.broadcast_to(np.eye(3), (num_frames, num_joints, 3, 3)).copy()
+        translations = np.broadcast_to(skel.offsets, (num_frames, num_joints, 3)).copy()
+        by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
+        column = 0
+        for joint, chans in enumerate(skel.channels):
+            rot_cols, order = [], ""
+            for offset, name in enumerate(chans):
+                if name in _POSITION_AXES:
+                    translations[:, joint, _POSITION_AXES[name]] = self.values[:, column + offset]
+                else:
+                    order += _ROTATION_AXES[name]
+                    rot_cols.append(column + offset)
+            column += len(chans)
+            if order:
+                joints, cols = by_order.setdefault(order, ([], []))
+                joints.append(joint)
+                cols.append(rot_cols)
+        for order, (joints, cols) in by_order.items():
+            angles = self.values[:, np.asarray(cols)]  # (T, j, len(order))
+            if len(order) < 3:  # pad 1- or 2-axis joints with zero angles about unused axes
+                missing = [a for a in "XYZ" if a not in order]
+                angles = np.concatenate([angles, np.zeros(angles.shape[:2] + (3 - len(order),))], axis=2)
+                order = order + "".join(missing[: 3 - len(order)])
+            rotations[:, joints] = geo.euler_to_matrix(angles, order)
+        return rotations, translations
+
+    def forward_kinematics(self) -> tuple[np.ndarray, np.ndarray]:
+        """Global rotations (T, J, 3, 3) and positions (T, J, 3) in the file's world and units."""
+        local_rot, local_trans = self.local_transforms()
+        global_rot = np.empty_like(local_rot)
+        global_pos = np.empty_like(local_trans)
+        for joint, parent in enumerate(self.skeleton.parents):
+            if parent < 0:
+                global_rot[:, joint] = local_rot[:, joint]
+                global_pos[:, joint] = local_trans[:, joint]
+            else:
+                global_rot[:, joint] = global_rot[:, parent] @ local_rot[:, joint]
+                global_pos[:, joint] = global_pos[:, parent] + np.einsum(
+                    "tij,tj->ti", global_rot[:, parent], local_trans[:, joint])
+        return global_rot, global_pos
+
+
+_TOKEN = re.compile(r"\S+")
+
+
+def _parse_hierarchy(path: str, text: str) -> BVHSkeleton:
+    tokens = _TOKEN.findall(text)
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[list[float]] = []
+    channels: list[list[str]] = []
+    end_sites: dict[int, np.ndarray] = {}
+    stack: list[int] = []  # open joints; -2 marks an End Site block
+    pending: int | None = None  # joint (or -2) declared but whose '{' has not been seen
+    i = 0
+
+    def number(k: int) -> float:
+        try:
+            value = float(tokens[k])
+        except (IndexError, ValueError):
+            raise BVHError(f"{path}: bad number {tokens[k] if k < len(tokens) else 'EOF'!r} in HIERARCHY") from None
+        if not np.isfinite(value):
+            raise BVHError(f"{path}: non-finite OFFSET value in HIERARCHY")
+        return value
+
+    while i < len(tokens):
+        tok = tokens[i]
+        upper = tok.upper()
+        if upper in ("ROOT", "JOINT"):
+            if i + 1 >= len(tokens):
+                raise BVHError(f"{path}: {tok} without a name")
+            if upper == "JOINT" and not stack:
+                raise BVHError(f"{path}: JOINT {tokens[i + 1]} outside any ROOT")
+            name = tokens[i + 1]
+            if name in names:
+                raise BVHError(f"{path}: duplicate joint name {name!r}")
+            parent = stack[-1] if stack else -1
+            if parent == -2:
+                raise BVHError(f"{path}: joint {name!r} inside an End Site")
+            names.append(name)
+            parents.append(parent)
+            offsets.append([0.0, 0.0, 0.0])
+            channels.append([])
+            pending = len(names) - 1
+            if len(names) > MAX_JOINTS:
+                raise BVHError(f"{path}: more than {MAX_JOINTS} joints")
+            i += 2
+        elif upper == "END":
+            if not stack or stack[-1] == -2:
+                raise BVHError(f"{path}: End Site outside a joint")
+            pending = -2
+            i += 2
+        elif tok == "{":
+            if pending is None:
+                raise BVHError(f"{path}: unexpected '{{' in HIERARCHY")
+            stack.append(pending)
+            pending = None
+            i += 1
+        elif tok == "}":
+            if not stack:
+                raise BVHError(f"{path}: unbalanced '}}' in HIERARCHY")
+            stack.pop()
+            i += 1
+        elif upper == "OFFSET":
+            vec = [number(i + 1), number(i + 2), number(i + 3)]
+            if not stack:
+                raise BVHError(f"{path}: OFFSET outside a joint")
+            if stack[-1] == -2:
+                end_sites[stack[-2]] = np.array(vec)
+            else:
+                offsets[stack[-1]] = vec
+            i += 4
+        elif upper == "CHANNELS":
+            if not stack or stack[-1] == -2:
+                raise BVHError(f"{path}: CHANNELS outside a joint")
+            try:
+                count = int(tokens[i + 1])
+            except (IndexError, ValueError):
+                raise BVHError(f"{path}: bad CHANNELS count for joint {names[stack[-1]]!r}") from None
+            chans = [c.lower() for c in tokens[i + 2 : i + 2 + count]]
+            if count < 0 or count > 6 or len(chans) != count:
+                raise BVHError(f"{path}: joint {names[stack[-1]]!r} declares {count} channels")
+            unknown = [c for c in chans if c not in _POSITION_AXES and c not in _ROTATION_AXES]
+            if unknown or len(set(chans)) != len(chans):
+                raise BVHError(f"{path}: joint {names[stack[-1]]!r} has bad channels {chans}")
+            channels[stack[-1]] = chans
+            i += 2 + count
+        elif upper == "HIERARCHY":
+            i += 1
+        else:
+            raise BVHError(f"{path}: unexpected token {tok!r} in HIERARCHY")
+    if stack:
+        raise BVHError(f"{path}: HIERARCHY ends inside joint {names[stack[-1]]!r} (missing '}}')")
+    if not names:
+        raise BVHError(f"{path}: no ROOT joint in HIERARCHY")
+    return BVHSkeleton(names, parents, np.asarray(offsets, dtype=np.float64), channels, end_sites)
+
+
+_FRAMES = re.compile(r"\s*Frames:\s*(\S+)\s*\n\s*Frame\s+Time:\s*(\S+)\s*\n?", re.IGNORECASE)
+
+
+def parse_bvh(text: str, path: str = "<string>") -> BVHMotion:
+    head, sep, motion = text.partition("MOTION")
+    if not sep:
+        raise BVHError(f"{path}: no MOTION section (not a BVH file, or truncated)")
+    if "HIERARCHY" not in head:
+        raise BVHError(f"{path}: no HIERARCHY section (not a BVH file)")
+    skeleton = _parse_hierarchy(path, head)
+    match = _FRAMES.match(motion)
+    if not match:
+        raise BVHError(f"{path}: missing 'Frames:' / 'Frame Time:' lines after MOTION")
+    try:
+        declared = int(match.group(1))
+        frame_time = float(match.group(2))
+    except ValueError:
+        raise BVHError(f"{path}: bad Frames/Frame Time values {match.group(1)!r} / {match.group(2)!r}") from None
+    if not np.isfinite(frame_time) or frame_time <= 0 or frame_time > 10:
+        raise BVHError(f"{path}: Frame Time {match.group(2)} is not a positive duration in seconds")
+    if declared <= 0 or declared > MAX_FRAMES:
+        raise BVHError(f"{path}: declares {declared} frames")
+    width = skeleton.num_channels
+    if width == 0:
+        raise BVHError(f"{path}: skeleton has no channels")
+    body = motion[match.end():]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy warns (not raises) when it meets unparsable text
+        try:
+            values = np.fromstring(body, dtype=np.float64, sep=" ")
+        except (DeprecationWarning, ValueError):
+            raise BVHError(f"{path}: non-numeric data in MOTION section") from None
+    if values.size != declared * width:
+        complete = values.size // width
+        if values.size < declared * width:
+            raise BVHError(f"{path}: declares {declared} frames of {width} channels but holds "
+                           f"{complete} complete frames ({values.size} values); file truncated?")
+        raise BVHError(f"{path}: {values.size} values in MOTION, expected {declared} x {width}; "
+                       f"wrong channel count?")
+    values = values.reshape(declared, width)
+    if not np.isfinite(values).all():
+        bad_frame = int(np.argwhere(~np.isfinite(values))[0, 0])
+        raise BVHError(f"{path}: NaN or infinite channel value (first at frame {bad_frame})")
+    return BVHMotion(path=path, skeleton=skeleton, frame_time=frame_time, values=values)
+
+
+def read_bvh(path: str | Path) -> BVHMotion:
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise BVHError(f"{path}: cannot read ({exc.strerror})") from None
+    if not raw.strip():
+        raise BVHError(f"{path}: empty file")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        try:
+            text = raw.decode("latin-1")
+        except UnicodeDecodeError:  # pragma: no cover - latin-1 decodes any byte
+            raise BVHError(f"{path}: not a text file") from None
+    if "\x00" in text:
+        raise BVHError(f"{path}: binary data, not a BVH text file")
+    return parse_bvh(text, str(path))

@@ -1,0 +1,238 @@
+"""Capture skeleton (BVH) -> SMPL body parameters, by aligning rest poses.
+
+The idea: find, for every mapped capture joint c, the global orientation G_c^T it would have if
+the capture skeleton stood in SMPL's rest T-pose. Then the SMPL joint j driven by c has the global
+rotation
+
+    R_j(t) = C G_c(t) (G_c^T)^T C^T          (C: capture world -> our Z-up world)
+
+which is identity in the T-pose and turns SMPL's rest bone j -> child exactly onto the capture's
+bone c -> child, whatever the rigs' local axis conventions. Local rotations follow as
+L_j = R_parent^T R_j; SMPL joints the capture lacks get identity (and are reported).
+
+Building the T-pose: joints are visited parent first. Each starts from a reference pose (the
+map's standing pose, or zero rotation) under its already T-posed parent; a joint with one mapped
+child is swung (smallest rotation) so the bone points along SMPL's rest bone, one with several
+(pelvis: hips + spine; chest: neck + collars) gets the Wahba/Kabsch best fit. The swing keeps the
+reference pose's twist, which is why a natural standing reference gives natural joint angles.
+
+Betas: least squares on rest-pose distances between mapped joints (limbs, hip and shoulder width,
+trunk, neck) against the body model's affine betas -> joints map, with a unit Gaussian prior.
+"""
+
+from __future__ import annotations
+
+from adamorph.errors import InputError
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from adamorph import geometry as geo
+from adamorph.motion.bvh import BVHMotion
+from adamorph.motion.clip import HumanClip
+from adamorph.motion.joint_maps import JointMap, strip_namespace
+from adamorph.motion.skeleton import (
+    JOINT_INDEX, NUM_BODY_JOINTS, SMPL_BODY_JOINTS, SMPL_BODY_PARENTS, BodyModel, forward_kinematics,
+)
+
+# Y-up capture worlds turn into Z-up by +90 deg about x: (x, y, z) -> (x, -z, y).
+UP_TO_WORLD = {"y": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]), "z": np.eye(3)}
+
+# Rest distances used to fit betas (pairs of SMPL joints; used where both are mapped). Only
+# segments whose end joints sit at the same anatomical places in capture rigs and in SMPL: limbs,
+# hip width, trunk. Head and shoulder-width joints are placed differently by rigs (the Bandai
+# head joint is at the skull base, its shoulders 10 cm narrower than SMPL's), so they would bias betas.
+SHAPE_PAIRS = (
+    ("left_hip", "left_knee"), ("left_knee", "left_ankle"), ("right_hip", "right_knee"),
+    ("right_knee", "right_ankle"), ("left_shoulder", "left_elbow"), ("left_elbow", "left_wrist"),
+    ("right_shoulder", "right_elbow"), ("right_elbow", "right_wrist"), ("left_hip", "right_hip"),
+    ("pelvis", "neck"), ("left_ankle", "left_foot"), ("right_ankle", "right_foot"),
+)  # fmt: skip
+BETA_PRIOR_WEIGHT = 0.02  # one unit of beta costs as much as 2 cm of bone-length error
+FOOT_JOINTS = ("left_ankle", "right_ankle", "left_foot", "right_foot")
+
+
+class CaptureError(InputError):
+    """The capture cannot be mapped onto the body model."""
+
+
+def detect_up_axis(positions: np.ndarray, head: int, feet: list[int]) -> str:
+    """'y' or 'z': the axis along which the head sits above the feet for most of the clip."""
+    lift = positions[:, head] - positions[:, feet].mean(axis=1)
+    axis = int(np.argmax(np.abs(lift).mean(axis=0)))
+    if axis == 1 and np.median(lift[:, 1]) > 0:
+        return "y"
+    if axis == 2 and np.median(lift[:, 2]) > 0:
+        return "z"
+    raise CaptureError("cannot tell the up axis (head is not above the feet along +y or +z); pass --up-axis")
+
+
+class CaptureAligner:
+    """Rest-pose alignment of one capture skeleton to the SMPL body (static; per file)."""
+
+    def __init__(self, motion: BVHMotion, joint_map: JointMap):
+        skel = motion.skeleton
+        self.motion = motion
+        self.joint_map = joint_map
+        by_plain = {strip_namespace(n): i for i, n in enumerate(skel.names)}
+        self.capture_of: dict[int, int] = {}  # SMPL joint -> capture joint index
+        for smpl_name, capture_name in joint_map.joints.items():
+            if strip_namespace(capture_name) in by_plain:
+                self.capture_of[JOINT_INDEX[smpl_name]] = by_plain[strip_namespace(capture_name)]
+        self.smpl_of = {c: j for j, c in self.capture_of.items()}
+        self.missing = [SMPL_BODY_JOINTS[j] for j in range(NUM_BODY_JOINTS) if j not in self.capture_of]
+        self.reference_local = self._reference_local_rotations()
+        self.mapped_descendants = {c: self._nearest_mapped_descendants(c) for c in self.smpl_of}
+
+    def _reference_local_rotations(self) -> np.ndarray:
+        skel = self.motion.skeleton
+        local = np.broadcast_to(np.eye(3), (len(skel.names), 3, 3)).copy()
+        by_plain = {strip_namespace(n): i for i, n in enumerate(skel.names)}
+        for name, angles in self.joint_map.reference_pose.items():
+            joint = by_plain.get(strip_namespace(name))
+            if joint is None:
+                continue
+            order = "".join(c[0].upper() for c in skel.channels[joint] if c.endswith("rotation"))
+            if len(order) != len(angles) or not order:
+                raise CaptureError(f"reference_pose.{name} has {len(angles)} angles, joint has "
+                                   f"rotation channels {order or 'none'}")
+            padded = order + "".join(a for a in "XYZ" if a not in order)[: 3 - len(order)]
+            local[joint] = geo.euler_to_matrix(np.asarray(angles + [0.0] * (3 - len(angles))), padded)
+        return local
+
+    def _nearest_mapped_descendants(self, joint: int) -> list[list[int]]:
+        """Paths (capture joints after ``joint`` down to a mapped one) to nearest mapped descendants."""
+        skel = self.motion.skeleton
+        paths, stack = [], [[c] for c in skel.children(joint)]
+        while stack:
+            path = stack.pop()
+            if path[-1] in self.smpl_of:
+                paths.append(path)
+            else:
+                stack.extend(path + [c] for c in skel.children(path[-1]))
+        return paths
+
+    def tpose_orientations(self, rest_joints: np.ndarray, world: np.ndarray) -> np.ndarray:
+        """(J, 3, 3) capture-world global orientation of each capture joint in SMPL's T-pose."""
+        skel = self.motion.skeleton
+        offsets = skel.offsets
+        tpose = np.empty((len(skel.names), 3, 3))
+        for joint, parent in enumerate(skel.parents):
+            parent_rot = np.eye(3) if parent < 0 else tpose[parent]
+            reference = parent_rot @ self.reference_local[joint]
+            tpose[joint] = reference
+            if joint not in self.smpl_of:
+                continue
+            smpl_joint = self.smpl_of[joint]
+            sources, targets = [], []
+            for path in self.mapped_descendants[joint]:
+                rot, vec = reference, np.zeros(3)
+                for k in path:
+                    vec = vec + rot @ offsets[k]
+                    rot = rot @ self.reference_local[k]
+                target = world.T @ (rest_joints[self.smpl_of[path[-1]]] - rest_joints[smpl_joint])
+                if np.linalg.norm(vec) > 1e-9 and np.linalg.norm(target) > 1e-9:
+                    sources.append(vec / np.linalg.norm(vec))
+                    targets.append(target / np.linalg.norm(target))
+            if len(sources) == 1:
+                tpose[joint] = geo.rotation_between(sources[0], targets[0]) @ reference
+            elif len(sources) >= 2:
+                tpose[joint] = geo.wahba(np.asarray(sources), np.asarray(targets)) @ reference
+        return tpose
+
+    def tpose_positions(self, tpose: np.ndarray) -> np.ndarray:
+        """(J, 3) capture joint positions (file units) in the T-pose, root at the origin."""
+        skel = self.motion.skeleton
+        positions = np.zeros((len(skel.names), 3))
+        for joint, parent in enumerate(skel.parents):
+            if parent >= 0:
+                positions[joint] = positions[parent] + tpose[parent] @ skel.offsets[joint]
+        return positions
+
+
+def fit_betas(body: BodyModel, capture_distances: dict[tuple[int, int], float]) -> np.ndarray:
+    """Betas whose rest-joint distances best match the capture's (metres), with a unit prior."""
+    pairs = list(capture_distances)
+    if not pairs:
+        return np.zeros(body.num_betas)
+    first = np.array([a for a, _ in pairs])
+    second = np.array([b for _, b in pairs])
+    measured = np.array([capture_distances[p] for p in pairs])
+
+    def residuals(betas: np.ndarray) -> np.ndarray:
+        joints = body.rest_joints(betas)
+        lengths = np.linalg.norm(joints[first] - joints[second], axis=1)
+        return np.concatenate([lengths - measured, BETA_PRIOR_WEIGHT * betas])
+
+    return least_squares(residuals, np.zeros(body.num_betas), method="lm").x
+
+
+def bvh_to_clip(
+    motion: BVHMotion,
+    joint_map: JointMap,
+    body: BodyModel,
+    metres_per_unit: float | None = None,
+    up_axis: str | None = None,
+    betas: np.ndarray | None = None,
+) -> HumanClip:
+    """Map a BVH capture onto SMPL body parameters (see module docstring)."""
+    aligner = CaptureAligner(motion, joint_map)
+    scale = metres_per_unit or joint_map.metres_per_unit
+    if scale is None:
+        raise CaptureError(f"{motion.path}: file units unknown (joint map {joint_map.name!r} has no 'units'); pass --units")
+    capture_rot, capture_pos = motion.forward_kinematics()
+    cap = aligner.capture_of
+    feet = [cap[JOINT_INDEX[n]] for n in FOOT_JOINTS if JOINT_INDEX[n] in cap]
+    head = cap.get(JOINT_INDEX["head"], cap.get(JOINT_INDEX["neck"], cap[JOINT_INDEX["left_shoulder"]]))
+    up = up_axis or joint_map.up_axis or detect_up_axis(capture_pos, head, feet)
+    world = UP_TO_WORLD[up]
+
+    if betas is None:
+        tpose = aligner.tpose_orientations(body.rest_joints(np.zeros(body.num_betas)), world)
+        tpose_pos = aligner.tpose_positions(tpose) * scale
+        distances = {
+            (JOINT_INDEX[a], JOINT_INDEX[b]): float(np.linalg.norm(
+                tpose_pos[cap[JOINT_INDEX[a]]] - tpose_pos[cap[JOINT_INDEX[b]]]))
+            for a, b in SHAPE_PAIRS if JOINT_INDEX[a] in cap and JOINT_INDEX[b] in cap
+        }
+        betas = fit_betas(body, distances)
+    betas = np.asarray(betas, dtype=np.float64)
+    rest_joints = body.rest_joints(betas)
+    tpose = aligner.tpose_orientations(rest_joints, world)
+
+    num_frames = motion.num_frames
+    global_rot = np.empty((num_frames, NUM_BODY_JOINTS, 3, 3))
+    for j in range(NUM_BODY_JOINTS):
+        if j in cap:
+            c = cap[j]
+            global_rot[:, j] = world @ capture_rot[:, c] @ (tpose[c].T @ world.T)
+        else:
+            global_rot[:, j] = global_rot[:, SMPL_BODY_PARENTS[j]]
+    parents = list(SMPL_BODY_PARENTS[1:])
+    local = np.swapaxes(global_rot[:, parents], -1, -2) @ global_rot[:, 1:]
+    local[:, [j - 1 for j in range(1, NUM_BODY_JOINTS) if j not in cap]] = np.eye(3)  # exact, not R^T R
+
+    root_position = capture_pos[:, cap[0]] @ world.T * scale
+    rest_offsets = body.rest_offsets(betas)
+    # Ground match: the body model's limbs differ from the capture's by millimetres to centimetres;
+    # shift the pelvis so the lowest body-model foot joint over the clip sits where the capture's is.
+    _, smpl_pos = forward_kinematics(root_position, global_rot[:, 0], local, rest_offsets)
+    foot_smpl = [JOINT_INDEX[n] for n in FOOT_JOINTS if JOINT_INDEX[n] in cap]
+    capture_floor = (capture_pos[:, feet] @ world.T)[..., 2].min() * scale
+    root_position[:, 2] += capture_floor - smpl_pos[:, foot_smpl, 2].min()
+
+    return HumanClip(
+        name="",
+        fps=motion.fps,
+        root_position=root_position,
+        root_rotation=global_rot[:, 0],
+        local_rotations=local,
+        betas=betas,
+        rest_offsets=rest_offsets,
+        body_model=body.description,
+        source_file=motion.path,
+        source_format="bvh",
+        source_fps=motion.fps,
+        missing_joints=aligner.missing,
+        stature_m=body.stature(betas),
+    )

@@ -1,0 +1,98 @@
+"""One entry point for human motion files: BVH capture logs and AMASS npz -> HumanClip at a rate."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from adamorph.errors import InputError
+from adamorph.motion.amass import read_amass
+from adamorph.motion.bvh import read_bvh
+from adamorph.motion.capture import bvh_to_clip
+from adamorph.motion.clip import HumanClip
+from adamorph.motion.joint_maps import JointMap, load_joint_map, parse_units, select_joint_map
+from adamorph.motion.resample import resample_clip
+from adamorph.motion.skeleton import BodyModel, load_embedded_body_model, load_smplx_body_model
+
+MOTION_SUFFIXES = (".bvh", ".npz")
+DEFAULT_FPS = 30.0  # the paper's control rate
+
+
+@dataclass(frozen=True)
+class LoadOptions:
+    fps: float = DEFAULT_FPS
+    joint_map: str | None = None  # user map file for BVH
+    units: str | None = None  # override of the map's file units
+    up_axis: str | None = None  # "y" / "z" override for BVH
+    body_model_dir: str | None = None  # user's SMPL/SMPL-H/SMPL-X files (exact body)
+    bvh_model_type: str = "smplx"  # which family of the user's files to fit BVH captures to
+    source_fps: float | None = None  # for AMASS files without a frame-rate key
+
+
+@lru_cache(maxsize=16)
+def get_body_model(model_dir: str | None, model_type: str, gender: str, num_betas: int) -> BodyModel:
+    if model_dir is None:
+        return load_embedded_body_model()
+    return load_smplx_body_model(Path(model_dir), model_type, gender, num_betas)
+
+
+@lru_cache(maxsize=8)
+def _user_joint_map(path: str) -> JointMap:
+    return load_joint_map(path)
+
+
+def _amass_model_type(path: Path) -> tuple[str, str, int]:
+    with np.load(path, allow_pickle=False) as data:
+        keys = set(data.files)
+        gender = str(data["gender"]) if "gender" in keys and data["gender"].dtype.kind in "US" else "neutral"
+        num_betas = int(data["betas"].size) if "betas" in keys else 10
+        if "root_orient" in keys:
+            return "smplx", gender, num_betas
+        return ("smpl" if data["poses"].shape[-1] == 72 else "smplh"), gender, num_betas
+
+
+def load_motion(path: str | Path, options: LoadOptions = LoadOptions()) -> HumanClip:
+    """Read ``path`` (BVH or AMASS npz), map it onto the SMPL body, resample to ``options.fps``."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    if not (np.isfinite(options.fps) and options.fps > 0):
+        raise InputError(f"{path}: output frame rate {options.fps} is not positive (--fps)")
+    suffix = path.suffix.lower()
+    if suffix == ".bvh":
+        motion = read_bvh(path)
+        user_map = _user_joint_map(options.joint_map) if options.joint_map else None
+        joint_map = select_joint_map(motion.skeleton.names, str(path), user_map)
+        body = get_body_model(options.body_model_dir, options.bvh_model_type, "neutral", 10)
+        scale = parse_units(_number_or_text(options.units), "--units") if options.units else None
+        clip = bvh_to_clip(motion, joint_map, body, metres_per_unit=scale, up_axis=options.up_axis)
+    elif suffix == ".npz":
+        model_type, gender, num_betas = ("smplx", "neutral", 10) if options.body_model_dir is None \
+            else _amass_model_type(path)
+        body = get_body_model(options.body_model_dir, model_type, gender, num_betas)
+        clip = read_amass(path, body, source_fps=options.source_fps)
+    else:
+        raise InputError(f"{path}: unsupported file type {suffix or '(none)'} (expected .bvh or .npz)")
+    clip = replace(clip, name=path.stem)
+    return resample_clip(clip, options.fps)
+
+
+def _number_or_text(value: str) -> float | str:
+    try:
+        return float(value)
+    except ValueError:
+        return value
+
+
+def find_motion_files(inputs: list[Path]) -> list[Path]:
+    """Expand directories (recursively) into their motion files, sorted; keep files as given."""
+    found: list[Path] = []
+    for item in inputs:
+        if item.is_dir():
+            found.extend(sorted(p for p in item.rglob("*") if p.suffix.lower() in MOTION_SUFFIXES and p.is_file()))
+        else:
+            found.append(item)
+    return found

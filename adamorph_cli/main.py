@@ -1,0 +1,59 @@
+"""The ``adamorph`` command: parse arguments, call the library, print. Nothing else lives here."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from adamorph import __version__
+from adamorph.errors import InputError
+
+
+class AdamorphGroup(click.Group):
+    """Turns every bad-input error into one line on stderr and exit code 2 (tracebacks: --debug)."""
+
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except (InputError, OSError) as exc:
+            if ctx.obj and ctx.obj.get("debug"):
+                raise
+            message = str(exc) if isinstance(exc, InputError) else f"{exc.filename or ''}: {exc.strerror or exc}"
+            click.echo(f"adamorph: error: {message}", err=True)
+            ctx.exit(2)
+
+
+@click.group(cls=AdamorphGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="adamorph")
+@click.option("--debug", is_flag=True, help="Show full tracebacks instead of one-line errors.")
+@click.pass_context
+def cli(ctx: click.Context, debug: bool) -> None:
+    """adamorph: retarget human motion onto many humanoid robots with one model.
+
+    \b
+    Examples:
+      adamorph convert examples/data/walk.bvh -o out/
+      adamorph info out/walk.mcap
+    """
+    ctx.ensure_object(dict)
+    ctx.obj["debug"] = debug
+
+
+def _register() -> None:
+    from adamorph_cli import convert_cmd, info_cmd  # noqa: PLC0415 - avoid import cycles
+
+    cli.add_command(convert_cmd.convert)
+    cli.add_command(info_cmd.info)
+
+
+_register()
+
+
+def main() -> None:  # pragma: no cover - console entry point alternative
+    sys.exit(cli())
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,107 @@
+"""BVH capture -> SMPL on real Bandai Namco clips: known answers."""
+
+import numpy as np
+import pytest
+
+from adamorph import geometry as geo
+from adamorph.motion.bvh import read_bvh
+from adamorph.motion.capture import UP_TO_WORLD, CaptureAligner, bvh_to_clip
+from adamorph.motion.features import compute_features
+from adamorph.motion.joint_maps import JointMapError, load_joint_map, select_joint_map
+from adamorph.motion.load import LoadOptions, load_motion
+from adamorph.motion.skeleton import JOINT_INDEX, load_embedded_body_model
+from tests.conftest import BYE, RUN, WALK, WALK_NORMAL, WAVE
+
+
+def features_of(clip):
+    return compute_features(clip.root_position, clip.root_rotation, clip.local_rotations, clip.fps)
+
+
+def test_bandai_map_is_detected_and_spine2_reported(walk_clip):
+    assert walk_clip.missing_joints == ["spine2"]
+    assert walk_clip.source_format == "bvh" and walk_clip.fps == 30.0
+    np.testing.assert_allclose(walk_clip.local_rotations[:, JOINT_INDEX["spine2"] - 1],
+                               np.broadcast_to(np.eye(3), (walk_clip.num_frames, 3, 3)))
+
+
+def test_walk_speed_gravity_and_up():
+    feats = features_of(load_motion(WALK_NORMAL))
+    np.testing.assert_allclose(np.linalg.norm(feats.projected_gravity, axis=1), 1.0, atol=1e-12)
+    forward = feats.linear_velocity[:, 2]  # SMPL pelvis frame: +z is forward
+    assert 0.8 <= np.median(forward) <= 2.0
+    assert np.median(feats.projected_gravity[:, 1]) < -0.95  # upright: gravity along -y (body)
+
+
+def test_run_is_faster_than_walk():
+    run, walk = features_of(load_motion(RUN)), features_of(load_motion(WALK_NORMAL))
+    assert np.median(run.linear_velocity[:, 2]) > 1.5 * np.median(walk.linear_velocity[:, 2])
+
+
+def test_body_model_joints_follow_the_capture():
+    """SMPL FK with our rotations puts every limb joint near the capture's (bone lengths differ)."""
+    motion = read_bvh(WALK)
+    joint_map = select_joint_map(motion.skeleton.names, str(WALK))
+    clip = bvh_to_clip(motion, joint_map, load_embedded_body_model())
+    _, smpl_pos = clip.global_joints()
+    _, cap_pos = motion.forward_kinematics()
+    aligner = CaptureAligner(motion, joint_map)
+    for name in ("left_knee", "right_ankle", "left_elbow", "right_wrist", "left_foot"):
+        capture = cap_pos[:, aligner.capture_of[JOINT_INDEX[name]]] @ UP_TO_WORLD["y"].T * 0.01
+        # Rigs place shoulders differently from SMPL (see capture.SHAPE_PAIRS): < 9 cm on average.
+        assert np.linalg.norm(smpl_pos[:, JOINT_INDEX[name]] - capture, axis=1).mean() < 0.09, name
+    # Feet touch the ground (lowest foot joint over the clip at the capture's toe height).
+    assert abs(smpl_pos[:, [JOINT_INDEX["left_foot"], JOINT_INDEX["right_foot"]], 2].min()
+               - cap_pos[:, [motion.skeleton.index("Toes_L"), motion.skeleton.index("Toes_R")], 1].min() * 0.01) < 1e-9
+
+
+def test_knee_is_a_hinge_about_smpl_x(walk_clip):
+    knee = geo.matrix_to_axis_angle(walk_clip.local_rotations[:, JOINT_INDEX["left_knee"] - 1])
+    # Flexion varies about the lateral axis; the other components stay near a constant offset.
+    assert knee[:, 0].std() > 4 * knee[:, 1:].std(axis=0).max()
+
+
+def test_wave_moves_the_right_arm_most():
+    clip = load_motion(WAVE)
+    speed = {name: np.abs(np.diff(clip.local_rotations[:, JOINT_INDEX[name] - 1], axis=0)).sum()
+             for name in ("right_elbow", "left_elbow", "right_shoulder", "left_shoulder")}
+    assert speed["right_elbow"] > 2 * speed["left_elbow"]
+    assert speed["right_shoulder"] > 2 * speed["left_shoulder"]
+
+
+def test_standing_pose_is_near_smpl_rest_except_arms():
+    clip = load_motion(BYE)
+    first = geo.matrix_to_axis_angle(clip.local_rotations[0])
+    angles = np.degrees(np.linalg.norm(first, axis=1))
+    for name in ("left_knee", "right_knee", "spine1", "neck"):
+        assert angles[JOINT_INDEX[name] - 1] < 25, name
+    # Arms hang down: collar + shoulder together are ~60-90 deg away from the T-pose.
+    for side in ("left", "right"):
+        arm = clip.local_rotations[0, JOINT_INDEX[f"{side}_collar"] - 1] @ clip.local_rotations[0, JOINT_INDEX[f"{side}_shoulder"] - 1]
+        assert 55 < np.degrees(geo.geodesic_angle(np.eye(3), arm)) < 100, side
+
+
+def test_betas_and_stature_are_estimated(walk_clip):
+    assert np.abs(walk_clip.betas).max() < 3.0
+    assert 1.5 < walk_clip.stature_m < 1.8  # the actor is roughly 1.6 m
+
+
+def test_unknown_skeleton_needs_a_map(tmp_path):
+    text = WALK.read_text().replace("UpperLeg_L", "ThighLeft").replace("LowerLeg_L", "ShinLeft")
+    renamed = tmp_path / "renamed.bvh"
+    renamed.write_text(text)
+    with pytest.raises(JointMapError, match="--joint-map"):
+        load_motion(renamed)
+    user_map = tmp_path / "map.toml"
+    base = (WALK.parents[2] / "adamorph/motion/joint_maps/bandai_namco.toml").read_text()
+    user_map.write_text(base.replace('"UpperLeg_L"', '"ThighLeft"').replace('"LowerLeg_L"', '"ShinLeft"')
+                        .replace("UpperLeg_L =", "ThighLeft =").replace("LowerLeg_L =", "ShinLeft ="))
+    custom = load_motion(renamed, LoadOptions(joint_map=str(user_map)))
+    reference = load_motion(WALK)
+    np.testing.assert_allclose(custom.local_rotations, reference.local_rotations, atol=1e-12)
+
+
+def test_bad_joint_map_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[joints]\npelvis = "Hips"\nelbow_of_doom = "X"\n')
+    with pytest.raises(JointMapError, match="unknown SMPL joints"):
+        load_joint_map(bad)
