@@ -1,0 +1,121 @@
+"""Find a robot description inside an installed wheel and compile it into a ``mujoco.MjModel``.
+
+MJCF files are compiled as they are. URDF files are edited in memory only (the installed package is
+never touched): ``package://`` and relative mesh paths become absolute, a ``<mujoco>`` extension
+keeps visuals and fixed links, and a free root joint is added so every robot has the same
+floating-base layout.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from importlib.metadata import PackageNotFoundError, distribution
+from pathlib import Path
+
+import mujoco
+
+
+class AssetError(RuntimeError):
+    """The asset package or file is missing or does not compile."""
+
+
+def locate_asset(package: str, relative_path: str) -> Path:
+    """Absolute path of ``relative_path`` inside the installed distribution ``package``.
+
+    Paths are relative to the distribution's install root (site-packages), which also covers
+    wheels that install data outside an importable module (e.g. ``cmeel.prefix/...``).
+    """
+    try:
+        dist = distribution(package)
+    except PackageNotFoundError as exc:
+        raise AssetError(f"asset package '{package}' is not installed (see robots/README.md)") from exc
+    path = Path(str(dist.locate_file(relative_path)))
+    if not path.is_file():
+        raise AssetError(f"'{relative_path}' not found in package '{package}' ({path})")
+    return path
+
+
+def _resolve_mesh_path(filename: str, urdf_dir: Path, package_dirs: dict[str, Path]) -> str:
+    if filename.startswith("package://"):
+        rest = filename[len("package://") :].lstrip("/")
+        pkg, _, sub = rest.partition("/")
+        if pkg in package_dirs:
+            return str(package_dirs[pkg] / sub)
+        # ROS convention: the package folder is an ancestor of the URDF.
+        for parent in (urdf_dir, *urdf_dir.parents):
+            if parent.name == pkg:
+                return str(parent / sub)
+        raise AssetError(f"cannot resolve '{filename}': add '{pkg}' to asset.package_dirs")
+    path = Path(filename)
+    return str(path if path.is_absolute() else (urdf_dir / path).resolve())
+
+
+def urdf_to_xml(urdf_path: Path, package_dirs: dict[str, Path]) -> str:
+    """URDF text ready for MuJoCo: absolute mesh paths, visuals and fixed links kept."""
+    root = ET.parse(urdf_path).getroot()
+    for mesh in root.iter("mesh"):
+        if "filename" in mesh.attrib:
+            mesh.attrib["filename"] = _resolve_mesh_path(mesh.attrib["filename"], urdf_path.parent, package_dirs)
+    for ext in root.findall("mujoco"):
+        root.remove(ext)
+    # fusestatic=false keeps jointless links (toes, heads, hands) as bodies the map can name.
+    ext = ET.SubElement(root, "mujoco")
+    ET.SubElement(
+        ext, "compiler", strippath="false", discardvisual="false", fusestatic="false", balanceinertia="true"
+    )
+    return ET.tostring(root, encoding="unicode")
+
+
+def _ensure_free_root(spec: mujoco.MjSpec, root_body: str) -> None:
+    """Give ``root_body`` exactly one free joint (replacing slide/hinge root joints, e.g. Atlas)."""
+    body = spec.body(root_body)
+    if body is None:
+        raise AssetError(f"root body '{root_body}' not in model")
+    if body.parent.name != spec.worldbody.name:
+        raise AssetError(f"root body '{root_body}' is not a child of the world body")
+    joints = list(body.joints)
+    if len(joints) == 1 and joints[0].type == mujoco.mjtJoint.mjJNT_FREE:
+        return
+    for joint in joints:
+        spec.delete(joint)
+    body.add_freejoint(name="root")
+
+
+def load_spec(
+    path: Path,
+    fmt: str,
+    root_body: str,
+    package_dirs: dict[str, Path] | None = None,
+    add_free_joint: bool = True,
+) -> mujoco.MjSpec:
+    """Parse an MJCF or URDF file into an editable ``MjSpec`` with a free root joint."""
+    if fmt == "urdf":
+        xml = urdf_to_xml(path, package_dirs or {})
+        spec = mujoco.MjSpec.from_string(xml)
+    elif fmt == "mjcf":
+        spec = mujoco.MjSpec.from_file(str(path))
+    else:
+        raise AssetError(f"unknown asset format '{fmt}' (use 'mjcf' or 'urdf')")
+    if add_free_joint:
+        _ensure_free_root(spec, root_body)
+    return spec
+
+
+def compile_model(
+    path: Path,
+    fmt: str,
+    root_body: str,
+    package_dirs: dict[str, Path] | None = None,
+    add_free_joint: bool = True,
+) -> mujoco.MjModel:
+    """Compile the robot file into a static model."""
+    spec = load_spec(path, fmt, root_body, package_dirs, add_free_joint)
+    try:
+        return spec.compile()
+    except ValueError as exc:
+        detail = " ".join(str(exc).split())  # one line: MuJoCo errors span several
+        raise AssetError(f"{path.name} does not compile: {detail}") from exc
+
+
+def guess_format(path: Path) -> str:
+    return "urdf" if path.suffix.lower() == ".urdf" else "mjcf"

@@ -1,0 +1,139 @@
+"""Compose a robot file from a compiled model and a chosen body map.
+
+Everything numeric (rest offsets, segment scales, toe/heel points) is measured from the model's
+zero pose, so hand-written maps and guessed starter maps get the same treatment.
+"""
+
+from __future__ import annotations
+
+import json
+
+import mujoco
+import numpy as np
+
+from adamorph.motion.skeleton import JOINT_INDEX, SMPL_BODY_JOINTS, load_embedded_body_model
+from adamorph.robots.measure import arm_alignment, facing_frame, foot_contacts, rest_offset, zero_pose
+from adamorph.robots.spec import AssetSpec
+from adamorph.robots.tree import tree_from_model
+
+# (position weight, orientation weight): end effectors and the pelvis matter most for position,
+# the pelvis/torso/feet for orientation (balance and facing).
+DEFAULT_WEIGHTS: dict[str, tuple[float, float]] = {
+    "pelvis": (1.0, 1.0), "spine1": (0.3, 0.3), "spine2": (0.3, 0.3), "spine3": (0.5, 0.5),
+    "neck": (0.3, 0.1), "head": (0.5, 0.2),
+    "left_hip": (0.5, 0.1), "right_hip": (0.5, 0.1), "left_knee": (1.0, 0.1), "right_knee": (1.0, 0.1),
+    "left_ankle": (1.0, 0.5), "right_ankle": (1.0, 0.5), "left_foot": (1.0, 0.5), "right_foot": (1.0, 0.5),
+    "left_collar": (0.2, 0.1), "right_collar": (0.2, 0.1),
+    "left_shoulder": (0.5, 0.1), "right_shoulder": (0.5, 0.1), "left_elbow": (1.0, 0.1),
+    "right_elbow": (1.0, 0.1), "left_wrist": (1.0, 0.3), "right_wrist": (1.0, 0.3),
+}  # fmt: skip
+ARM_SEGMENTS = {  # mapped body -> SMPL segment that gives its T-pose direction
+    "shoulder": ("shoulder", "elbow"), "elbow": ("elbow", "wrist"), "wrist": ("elbow", "wrist"),
+}  # fmt: skip
+
+
+def _length(points: dict[str, np.ndarray], chain: tuple[str, ...]) -> float | None:
+    if not all(c in points for c in chain):
+        return None
+    return float(sum(np.linalg.norm(points[a] - points[b]) for a, b in zip(chain, chain[1:])))
+
+
+def segment_scales(robot_points: dict[str, np.ndarray], up_axis: int = 2) -> dict[str, float]:
+    """Robot/SMPL-neutral length ratios for legs, torso (pelvis->shoulders height) and arms."""
+    rest = load_embedded_body_model().rest_joints(np.zeros(10))
+    human = {j: rest[JOINT_INDEX[j]] for j in SMPL_BODY_JOINTS}
+    ratios: dict[str, list[float]] = {"legs": [], "torso": [], "arms": []}
+    for side in ("left", "right"):
+        for seg, chain in (("legs", ("hip", "knee", "ankle")), ("arms", ("shoulder", "elbow", "wrist"))):
+            names = tuple(f"{side}_{c}" for c in chain)
+            r, h = _length(robot_points, names), _length(human, names)
+            if r and h:
+                ratios[seg].append(r / h)
+    ends = [j for j in ("left_shoulder", "right_shoulder") if j in robot_points] or [
+        j for j in ("spine3", "neck", "head") if j in robot_points
+    ][:1]
+    if ends:
+        r = np.mean([robot_points[j][up_axis] for j in ends]) - robot_points["pelvis"][up_axis]
+        h = np.mean([human[j][1] for j in ends]) - human["pelvis"][1]  # SMPL y is up
+        ratios["torso"].append(float(r / h))
+    fallback = float(np.mean(ratios["legs"] + ratios["arms"])) if ratios["legs"] + ratios["arms"] else 1.0
+    return {k: round(float(np.mean(v)) if v else fallback, 4) for k, v in ratios.items()}
+
+
+def _fmt(v: np.ndarray | list[float]) -> str:
+    return "[" + ", ".join(f"{float(x):.6g}" for x in v) + "]"
+
+
+def draft_robot_toml(
+    name: str,
+    model: mujoco.MjModel,
+    asset: AssetSpec,
+    root_body: str,
+    body_map: dict[str, str],
+    feet: dict[str, str],
+    maker: str,
+    licence: str,
+    description: str = "",
+    default_dof: dict[str, float] | None = None,
+) -> str:
+    """TOML text of a robot file; ``body_map`` maps SMPL joint -> robot body, ``feet`` side -> body."""
+    tree = tree_from_model(model)
+    missing = sorted((set(body_map.values()) | set(feet.values())) - set(tree.body_names))
+    if missing:
+        raise ValueError(f"{name}: bodies not in model: {', '.join(missing)}")
+    pos, rot = zero_pose(tree)
+    points = {j: pos[tree.body_id(b)] for j, b in body_map.items()}
+    if "left_hip" in points and "right_hip" in points:
+        facing = facing_frame(points["left_hip"], points["right_hip"])
+    else:
+        facing = facing_frame(pos[tree.body_id(feet["left"])], pos[tree.body_id(feet["right"])])
+    forward, left = facing[:, 0], facing[:, 1]
+    lines = [
+        f"# Robot file for adamorph (see robots/README.md). Offsets/scales/contacts measured from the model.",
+        f"name = {json.dumps(name)}",
+        f"maker = {json.dumps(maker)}",
+        f"licence = {json.dumps(licence)}",
+        f"description = {json.dumps(description)}",
+        f"root_body = {json.dumps(root_body)}",
+        "",
+        "[asset]",
+        f"package = {json.dumps(asset.package)}",
+        f"path = {json.dumps(asset.path)}",
+        f"format = {json.dumps(asset.format)}",
+        f"add_free_joint = {'true' if asset.add_free_joint else 'false'}",
+    ]
+    if asset.package_dirs:
+        dirs = ", ".join(f"{json.dumps(k)} = {json.dumps(v)}" for k, v in asset.package_dirs.items())
+        lines.append(f"package_dirs = {{ {dirs} }}")
+    scale = segment_scales(points)
+    lines += ["", "[scale]  # robot / SMPL-neutral segment length"]
+    lines += [f"{k} = {v}" for k, v in scale.items()]
+    for side in ("left", "right"):
+        fid = tree.body_id(feet[side])
+        toe, heel = foot_contacts(model, tree, fid, forward)
+        lines += ["", "[[feet]]", f'side = "{side}"', f"body = {json.dumps(feet[side])}"]
+        lines += [f"toe = {_fmt(toe)}", f"heel = {_fmt(heel)}"]
+    if default_dof:
+        lines += ["", "[default_dof]"] + [f"{json.dumps(k)} = {v}" for k, v in default_dof.items()]
+    for joint in SMPL_BODY_JOINTS:
+        if joint not in body_map:
+            continue
+        bid = tree.body_id(body_map[joint])
+        align = None
+        part = joint.split("_", 1)[-1]
+        if part in ARM_SEGMENTS and joint.startswith(("left_", "right_")):
+            side = joint.split("_")[0]
+            a, b = (f"{side}_{p}" for p in ARM_SEGMENTS[part])
+            if a in points and b in points:
+                target = left if side == "left" else -left
+                align = arm_alignment(points[a], points[b], target)
+        pw, ow = DEFAULT_WEIGHTS[joint]
+        lines += [
+            "",
+            f"[map.{joint}]",
+            f"body = {json.dumps(body_map[joint])}",
+            f"position_weight = {pw}",
+            f"orientation_weight = {ow}",
+            f"rest_offset_wxyz = {_fmt(rest_offset(rot[bid], facing, align))}",
+        ]
+    return "\n".join(lines) + "\n"

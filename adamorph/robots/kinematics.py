@@ -1,0 +1,128 @@
+"""Batched forward kinematics and Jacobians in NumPy, vectorised over frames.
+
+The Python loop runs over bodies (tens), every operation inside is over all frames at once, so a
+whole clip costs about as much as one mujoco ``mj_kinematics`` call per body.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from adamorph.robots.rotations import quat_to_mat
+from adamorph.robots.tree import HINGE, KinematicTree
+
+
+@dataclass(frozen=True)
+class FKResult:
+    body_pos: np.ndarray  # (T, nbody, 3) world positions of all bodies
+    body_rot: np.ndarray  # (T, nbody, 3, 3) world rotations
+    joint_axis: np.ndarray  # (T, N, 3) world axis of each dof joint
+    joint_anchor: np.ndarray  # (T, N, 3) world anchor of each dof joint
+
+
+def _skew3(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _times_const(m: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(T,3,3) @ constant (3,) or (3,3) as one BLAS call (batched matmul is much slower)."""
+    return (m.reshape(-1, 3) @ c).reshape(m.shape[:-1] + c.shape[1:])
+
+
+def forward_kinematics_full(
+    tree: KinematicTree, root_pos: np.ndarray, root_quat_wxyz: np.ndarray, dof_pos: np.ndarray
+) -> FKResult:
+    """FK of every body for T frames: root_pos (T,3), root_quat_wxyz (T,4), dof_pos (T,N)."""
+    root_pos = np.asarray(root_pos, dtype=np.float64).reshape(-1, 3)
+    frames = root_pos.shape[0]
+    root_rot = quat_to_mat(np.asarray(root_quat_wxyz, dtype=np.float64).reshape(frames, 4))
+    q = np.asarray(dof_pos, dtype=np.float64).reshape(frames, tree.ndof) - tree.joint_ref
+    sin, cos1 = np.sin(q), 1.0 - np.cos(q)
+    nb, nj = tree.nbody, tree.ndof
+    pos: list[np.ndarray] = [np.zeros((frames, 3))] * nb
+    rot: list[np.ndarray] = [np.broadcast_to(np.eye(3), (frames, 3, 3))] * nb
+    axes = np.zeros((frames, nj, 3))
+    anchors = np.zeros((frames, nj, 3))
+    local_rot = quat_to_mat(tree.body_quat)
+    for b in range(1, nb):
+        if b == tree.root_body:
+            # A free joint replaces the body's own offset (as in MuJoCo).
+            pos[b], rot[b] = root_pos, root_rot
+            continue
+        p = tree.parent[b]
+        xpos = pos[p] + _times_const(rot[p], tree.body_pos[b])
+        xrot = _times_const(rot[p], local_rot[b])
+        for k in tree.body_joints[b]:
+            axis_w = _times_const(xrot, tree.joint_axis[k])
+            axes[:, k] = axis_w
+            anchor = xpos + _times_const(xrot, tree.joint_anchor[k])
+            anchors[:, k] = anchor
+            if tree.joint_type[k] == HINGE:
+                # Rodrigues, R @ (I + s K + (1-c) K^2), with K constant per joint.
+                kk = _skew3(tree.joint_axis[k])
+                s_k, c_k = sin[:, k, None, None], cos1[:, k, None, None]
+                xrot = xrot + s_k * _times_const(xrot, kk) + c_k * _times_const(xrot, kk @ kk)
+                xpos = anchor - _times_const(xrot, tree.joint_anchor[k])
+            else:  # slide
+                xpos = xpos + axis_w * q[:, k, None]
+        pos[b], rot[b] = xpos, xrot
+    return FKResult(np.stack(pos, 1), np.stack(rot, 1), axes, anchors)
+
+
+def forward_kinematics(
+    tree: KinematicTree,
+    root_pos: np.ndarray,
+    root_quat_wxyz: np.ndarray,
+    dof_pos: np.ndarray,
+    body_ids: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """World positions (T,B,3) and rotations (T,B,3,3) of ``body_ids`` (all bodies if None)."""
+    fk = forward_kinematics_full(tree, root_pos, root_quat_wxyz, dof_pos)
+    if body_ids is None:
+        return fk.body_pos, fk.body_rot
+    return fk.body_pos[:, body_ids], fk.body_rot[:, body_ids]
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    z = np.zeros(v.shape[:-1])
+    x, y, w = v[..., 0], v[..., 1], v[..., 2]
+    return np.stack([np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], -2)
+
+
+def jacobians(
+    tree: KinematicTree, fk: FKResult, body_ids: np.ndarray, points: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Analytic Jacobians of mapped bodies w.r.t. the velocity ``[v_root, w_root, dof_vel]``.
+
+    ``v_root`` is the root's linear velocity and ``w_root`` its angular velocity, both in the
+    world frame (MuJoCo's free joint uses a body-frame angular velocity instead: multiply our
+    columns 3:6 by the root rotation to compare). ``points`` (B,3) are body-frame offsets of the
+    tracked points (default: body origins). Returns position (T,B,3,6+N) and rotation
+    (T,B,3,6+N) Jacobians.
+    """
+    body_ids = np.asarray(body_ids)
+    x = fk.body_pos[:, body_ids]  # (T,B,3)
+    if points is not None:
+        x = x + np.einsum("tbij,bj->tbi", fk.body_rot[:, body_ids], np.asarray(points, dtype=np.float64))
+    frames, nb = x.shape[:2]
+    mask = tree.ancestor[body_ids]  # (B,N)
+    hinge = tree.joint_type == HINGE
+    diff = x[:, :, None, :] - fk.joint_anchor[:, None, :, :]  # (T,B,N,3)
+    axis = np.broadcast_to(fk.joint_axis[:, None], diff.shape)
+    jp_dof = np.where(hinge[None, None, :, None], np.cross(axis, diff), axis) * mask[None, :, :, None]
+    jr_dof = axis * (hinge[None, None, :, None] & mask[None, :, :, None])
+    root = fk.body_pos[:, tree.root_body]
+    jp = np.empty((frames, nb, 3, 6 + tree.ndof))
+    jr = np.zeros_like(jp)
+    jp[..., :3] = np.eye(3)
+    jp[..., 3:6] = -_skew(x - root[:, None])  # w x r = -[r]x w
+    jp[..., 6:] = np.swapaxes(jp_dof, -1, -2)
+    jr[..., 3:6] = np.eye(3)
+    jr[..., 6:] = np.swapaxes(jr_dof, -1, -2)
+    # Static bodies hanging off the world (not under the root) do not move with it.
+    static = ~tree.under_root[body_ids]
+    jp[:, static, :, :6] = 0.0
+    jr[:, static, :, :6] = 0.0
+    return jp, jr

@@ -1,0 +1,157 @@
+"""A loaded robot: static MuJoCo model, dof layout, limits, size and the checked human->robot map."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from adamorph.robots.assets import AssetError, compile_model, locate_asset
+from adamorph.robots.kinematics import FKResult, forward_kinematics_full, jacobians
+from adamorph.robots.measure import standing_height
+from adamorph.robots.spec import RobotSpec
+from adamorph.robots.tree import KinematicsError, KinematicTree, tree_from_model
+
+
+@dataclass(frozen=True, eq=False)
+class Robot:
+    spec: RobotSpec
+    model: mujoco.MjModel  # static; make your own MjData
+    tree: KinematicTree
+    joint_ranges: np.ndarray  # (N, 2); unlimited joints get (-inf, inf)
+    height: float  # metres, zero pose: top of the model minus the lowest foot contact point
+    mass: float  # kg, all bodies
+    map_body_ids: np.ndarray = field(repr=False)  # (M,) body ids for spec.body_map order
+    foot_body_ids: np.ndarray = field(repr=False)  # (2,) left, right
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self.tree.joint_names
+
+    @property
+    def dof(self) -> int:
+        return self.tree.ndof
+
+    @property
+    def mapped_smpl_joints(self) -> tuple[str, ...]:
+        return tuple(t.smpl_joint for t in self.spec.body_map)
+
+    @property
+    def position_weights(self) -> np.ndarray:
+        return np.array([t.position_weight for t in self.spec.body_map])
+
+    @property
+    def orientation_weights(self) -> np.ndarray:
+        return np.array([t.orientation_weight for t in self.spec.body_map])
+
+    @property
+    def rest_offsets_wxyz(self) -> np.ndarray:
+        return np.array([t.rest_offset_wxyz for t in self.spec.body_map])
+
+    @property
+    def foot_points(self) -> np.ndarray:
+        """(2, 2, 3): [left, right] x [toe, heel] in the foot body frames."""
+        return np.array([[f.toe, f.heel] for f in self.spec.feet])
+
+    @cached_property
+    def default_dof_pos(self) -> np.ndarray:
+        """(N,) nominal pose: the model's zero pose with the file's ``default_dof`` applied."""
+        q = self.tree.joint_ref.copy()
+        for joint, value in self.spec.default_dof.items():
+            q[self.joint_names.index(joint)] = value
+        return q
+
+    def fk(
+        self, root_pos: np.ndarray, root_quat_wxyz: np.ndarray, dof_pos: np.ndarray, all_bodies: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Mapped-body (or all-body) world positions (T,B,3) and rotations (T,B,3,3)."""
+        fk = forward_kinematics_full(self.tree, root_pos, root_quat_wxyz, dof_pos)
+        ids = slice(None) if all_bodies else self.map_body_ids
+        return fk.body_pos[:, ids], fk.body_rot[:, ids]
+
+    def fk_full(self, root_pos: np.ndarray, root_quat_wxyz: np.ndarray, dof_pos: np.ndarray) -> FKResult:
+        return forward_kinematics_full(self.tree, root_pos, root_quat_wxyz, dof_pos)
+
+    def mapped_jacobians(self, fk: FKResult) -> tuple[np.ndarray, np.ndarray]:
+        """Position/rotation Jacobians (T,M,3,6+N) of the mapped bodies (see kinematics.jacobians)."""
+        return jacobians(self.tree, fk, self.map_body_ids)
+
+    def torch_fk(self, dtype=None):  # -> TorchFK; torch imported lazily (numpy users skip it)
+        import torch
+
+        from adamorph.robots.kinematics_torch import TorchFK
+
+        return TorchFK(self.tree, dtype=dtype or torch.float64)
+
+    def qpos(self, root_pos: np.ndarray, root_quat_wxyz: np.ndarray, dof_pos: np.ndarray) -> np.ndarray:
+        """MuJoCo qpos for one frame (for mj_kinematics, rendering, export)."""
+        q = self.model.qpos0.copy()
+        free = int(self.model.body_jntadr[self.tree.root_body])
+        adr = int(self.model.jnt_qposadr[free])
+        q[adr : adr + 3] = root_pos
+        q[adr + 3 : adr + 7] = root_quat_wxyz
+        q[self.tree.joint_qposadr] = dof_pos
+        return q
+
+
+def asset_path(spec: RobotSpec) -> tuple[Path, Path]:
+    """The model file and the folder its ``package_dirs`` are relative to."""
+    if not spec.asset.package:  # a user's own file, e.g. from `robots add`
+        path = (spec.source.parent / spec.asset.path).resolve()
+        if not path.is_file():
+            raise AssetError(f"asset file '{path}' not found")
+        return path, path.parent
+    path = locate_asset(spec.asset.package, spec.asset.path)
+    root = path
+    for _ in Path(spec.asset.path).parts:
+        root = root.parent
+    return path, root
+
+
+def build_robot(spec: RobotSpec) -> Robot:
+    """Compile the model named by ``spec`` and check every name in the file against it."""
+    try:
+        path, base = asset_path(spec)
+        package_dirs = {k: base / v for k, v in spec.asset.package_dirs.items()}
+        model = compile_model(path, spec.asset.format, spec.root_body, package_dirs, spec.asset.add_free_joint)
+        tree = tree_from_model(model)
+    except (AssetError, KinematicsError) as exc:
+        raise spec.error(str(exc)) from exc
+    if tree.body_names[tree.root_body] != spec.root_body:
+        raise spec.error(f"root_body '{spec.root_body}' is not the floating body '{tree.body_names[tree.root_body]}'")
+
+    def body_id(name: str, where: str) -> int:
+        if name not in tree.body_names:
+            raise spec.error(f"{where}: body '{name}' not in model")
+        return tree.body_id(name)
+
+    map_ids = np.array([body_id(t.body, f"map.{t.smpl_joint}") for t in spec.body_map])
+    foot_ids = np.array([body_id(f.body, f"feet.{f.side}") for f in spec.feet])
+    for joint in spec.default_dof:
+        if joint not in tree.joint_names:
+            raise spec.error(f"default_dof: joint '{joint}' is not a hinge/slide joint of the model")
+    dof_joint_ids = [model.joint(n).id for n in tree.joint_names]
+    limited = model.jnt_limited[dof_joint_ids].astype(bool)
+    ranges = np.where(limited[:, None], model.jnt_range[dof_joint_ids], [-np.inf, np.inf])
+    for joint, value in spec.default_dof.items():
+        lo, hi = ranges[tree.joint_names.index(joint)]
+        if not lo <= value <= hi:
+            raise spec.error(f"default_dof: {joint} = {value} outside its range [{lo}, {hi}]")
+    height = standing_height(model, tree, foot_ids, np.array([[f.toe, f.heel] for f in spec.feet]))
+    return Robot(
+        spec=spec,
+        model=model,
+        tree=tree,
+        joint_ranges=ranges,
+        height=height,
+        mass=float(model.body_mass.sum()),
+        map_body_ids=map_ids,
+        foot_body_ids=foot_ids,
+    )

@@ -1,0 +1,178 @@
+"""The robot file schema (``robots/<name>.toml``): parsing and field checks, no MuJoCo needed.
+
+Checks that need the compiled model (do the named bodies/joints exist?) live in ``robot.py``.
+Every problem is raised as one ``RobotSpecError`` line that names the file.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from adamorph.motion.skeleton import SMPL_BODY_JOINTS
+
+SCALE_SEGMENTS = ("legs", "torso", "arms")
+SIDES = ("left", "right")
+
+
+class RobotSpecError(ValueError):
+    """A robot file is malformed or does not match its model; the message is one line."""
+
+
+@dataclass(frozen=True)
+class AssetSpec:
+    package: str  # pip distribution name that ships the file ("" for a plain file)
+    path: str  # path inside the distribution's install root, or a file path (relative to the robot file)
+    format: str  # "mjcf" or "urdf"
+    package_dirs: dict[str, str] = field(default_factory=dict)  # URDF package:// name -> path in dist
+    add_free_joint: bool = True
+
+
+@dataclass(frozen=True)
+class BodyTarget:
+    """One SMPL joint driving one robot body."""
+
+    smpl_joint: str
+    body: str
+    position_weight: float
+    orientation_weight: float
+    # Rotation of the robot body frame relative to the SMPL joint frame at the rest (T-)pose.
+    rest_offset_wxyz: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class FootSpec:
+    side: str
+    body: str
+    toe: tuple[float, float, float]  # contact points in the foot body frame, metres
+    heel: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    name: str
+    source: Path
+    maker: str
+    licence: str
+    description: str
+    asset: AssetSpec
+    root_body: str
+    scale: dict[str, float]
+    body_map: tuple[BodyTarget, ...]
+    feet: tuple[FootSpec, ...]
+    default_dof: dict[str, float] = field(default_factory=dict)
+
+    def error(self, problem: str) -> RobotSpecError:
+        return RobotSpecError(f"{self.source}: {problem}")
+
+
+def _get(table: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str, fail) -> Any:
+    if key not in table:
+        raise fail(f"missing '{where}{key}'")
+    value = table[key]
+    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
+        raise fail(f"'{where}{key}' has the wrong type ({type(value).__name__})")
+    return value
+
+
+def _vector(value: Any, size: int, where: str, fail) -> tuple[float, ...]:
+    if not isinstance(value, list) or len(value) != size or not all(isinstance(v, (int, float)) for v in value):
+        raise fail(f"'{where}' must be a list of {size} numbers")
+    return tuple(float(v) for v in value)
+
+
+def _quat(value: Any, where: str, fail) -> tuple[float, float, float, float]:
+    q = _vector(value, 4, where, fail)
+    norm = math.sqrt(sum(v * v for v in q))
+    if abs(norm - 1.0) > 1e-3:
+        raise fail(f"'{where}' is not a unit quaternion (norm {norm:.4f})")
+    return tuple(v / norm for v in q)  # type: ignore[return-value]
+
+
+def parse_robot_file(path: Path) -> RobotSpec:
+    """Read and check one robot file (schema only)."""
+    path = Path(path)
+
+    def fail(problem: str) -> RobotSpecError:
+        return RobotSpecError(f"{path}: {problem}")
+
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise fail(f"cannot read TOML ({exc})") from exc
+    name = _get(data, "name", str, "", fail)
+    if name != path.stem:
+        raise fail(f"name '{name}' does not match the file name '{path.stem}'")
+    asset_t = _get(data, "asset", dict, "", fail)
+    fmt = _get(asset_t, "format", str, "asset.", fail)
+    if fmt not in ("mjcf", "urdf"):
+        raise fail(f"asset.format must be 'mjcf' or 'urdf', not '{fmt}'")
+    asset = AssetSpec(
+        package=str(asset_t.get("package", "")),
+        path=_get(asset_t, "path", str, "asset.", fail),
+        format=fmt,
+        package_dirs=dict(asset_t.get("package_dirs", {})),
+        add_free_joint=bool(asset_t.get("add_free_joint", True)),
+    )
+    scale_t = _get(data, "scale", dict, "", fail)
+    scale = {}
+    for seg in SCALE_SEGMENTS:
+        value = float(_get(scale_t, seg, (int, float), "scale.", fail))
+        if not 0.05 < value < 5.0:
+            raise fail(f"scale.{seg} = {value} is implausible")
+        scale[seg] = value
+    map_t = _get(data, "map", dict, "", fail)
+    targets = []
+    for joint, entry in map_t.items():
+        if joint not in SMPL_BODY_JOINTS:
+            raise fail(f"map.{joint}: not an SMPL body joint")
+        where = f"map.{joint}."
+        pw = float(_get(entry, "position_weight", (int, float), where, fail))
+        ow = float(_get(entry, "orientation_weight", (int, float), where, fail))
+        if pw < 0 or ow < 0:
+            raise fail(f"{where}*_weight must be >= 0")
+        targets.append(
+            BodyTarget(
+                smpl_joint=joint,
+                body=_get(entry, "body", str, where, fail),
+                position_weight=pw,
+                orientation_weight=ow,
+                rest_offset_wxyz=_quat(entry.get("rest_offset_wxyz", [1, 0, 0, 0]), where + "rest_offset_wxyz", fail),
+            )
+        )
+    if "pelvis" not in map_t:
+        raise fail("map.pelvis is required (it anchors the root)")
+    targets.sort(key=lambda t: SMPL_BODY_JOINTS.index(t.smpl_joint))
+    feet = []
+    for i, foot in enumerate(data.get("feet", [])):
+        where = f"feet[{i}]."
+        side = _get(foot, "side", str, where, fail)
+        if side not in SIDES:
+            raise fail(f"{where}side must be 'left' or 'right'")
+        feet.append(
+            FootSpec(
+                side=side,
+                body=_get(foot, "body", str, where, fail),
+                toe=_vector(foot.get("toe"), 3, where + "toe", fail),  # type: ignore[arg-type]
+                heel=_vector(foot.get("heel"), 3, where + "heel", fail),  # type: ignore[arg-type]
+            )
+        )
+    if sorted(f.side for f in feet) != ["left", "right"]:
+        raise fail("need exactly one left and one right [[feet]] entry")
+    default_dof = {str(k): float(v) for k, v in data.get("default_dof", {}).items()}
+    return RobotSpec(
+        name=name,
+        source=path,
+        maker=_get(data, "maker", str, "", fail),
+        licence=_get(data, "licence", str, "", fail),
+        description=str(data.get("description", "")),
+        asset=asset,
+        root_body=_get(data, "root_body", str, "", fail),
+        scale=scale,
+        body_map=tuple(targets),
+        feet=tuple(sorted(feet, key=lambda f: f.side)),
+        default_dof=default_dof,
+    )

@@ -1,0 +1,78 @@
+"""What the teacher tracks: the human's joints, scaled to the robot, grounded, with contacts.
+
+Scaling goes down the SMPL tree: every bone (parent -> joint) is multiplied by its segment's
+factor (legs, torso, arms), and the pelvis trajectory by the leg factor, so strides shrink with
+the legs and a planted human foot stays planted after scaling. Each factor is the robot file's
+segment ratio (robot / SMPL-neutral) times neutral stature / subject stature (from betas).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from adamorph import geometry as geo
+from adamorph.motion.clip import HumanClip
+from adamorph.motion.skeleton import JOINT_INDEX, NUM_BODY_JOINTS, SMPL_BODY_JOINTS, SMPL_BODY_PARENTS
+from adamorph.robots.robot import Robot
+from adamorph.teacher.contacts import detect_foot_contacts
+
+SEGMENT_OF_JOINT = {
+    **{j: "legs" for j in SMPL_BODY_JOINTS if any(k in j for k in ("hip", "knee", "ankle", "foot"))},
+    **{j: "arms" for j in SMPL_BODY_JOINTS if any(k in j for k in ("shoulder", "elbow", "wrist"))},
+}
+NEUTRAL_STATURE_M = 1.721  # embedded SMPL-X neutral body at beta = 0 (skeleton.load_embedded_body_model)
+
+
+@dataclass
+class TeacherTargets:
+    positions: np.ndarray  # (T, M, 3) world targets of the mapped robot bodies
+    rotations: np.ndarray  # (T, M, 3, 3) world orientation targets of the mapped robot bodies
+    contacts: np.ndarray  # (T, 2) bool, human foot planted [left, right]
+    human_positions: np.ndarray  # (T, 22, 3) scaled + grounded human joints (for metrics/plots)
+    segment_scale: dict[str, float]
+    fps: float
+
+
+def segment_scales(clip: HumanClip, robot: Robot) -> dict[str, float]:
+    stature = clip.stature_m if np.isfinite(clip.stature_m) and clip.stature_m > 0 else NEUTRAL_STATURE_M
+    subject = NEUTRAL_STATURE_M / stature
+    return {seg: float(robot.spec.scale[seg]) * subject for seg in ("legs", "torso", "arms")}
+
+
+def scale_down_the_tree(joint_positions: np.ndarray, scales: dict[str, float]) -> np.ndarray:
+    """Chain scaling: root by the leg factor, every bone by its segment's factor."""
+    scaled = np.empty_like(joint_positions)
+    scaled[:, 0] = joint_positions[:, 0] * scales["legs"]
+    for j in range(1, NUM_BODY_JOINTS):
+        parent = SMPL_BODY_PARENTS[j]
+        factor = scales[SEGMENT_OF_JOINT.get(SMPL_BODY_JOINTS[j], "torso")]
+        scaled[:, j] = scaled[:, parent] + factor * (joint_positions[:, j] - joint_positions[:, parent])
+    return scaled
+
+
+def robot_ankle_height(robot: Robot) -> float:
+    """Height of the foot body origin above the sole when the foot is flat (from its contact points)."""
+    return float(-robot.foot_points[..., 2].min())
+
+
+def build_targets(clip: HumanClip, robot: Robot) -> TeacherTargets:
+    global_rot, global_pos = clip.global_joints()
+    scales = segment_scales(clip, robot)
+    scaled = scale_down_the_tree(global_pos, scales)
+    contacts = detect_foot_contacts(global_pos, clip.fps)
+    # Ground: put the scaled ankles, where planted, at the robot's ankle height above z = 0.
+    ankles = scaled[:, [JOINT_INDEX["left_ankle"], JOINT_INDEX["right_ankle"]], 2]
+    planted = ankles[contacts] if contacts.any() else ankles.ravel()
+    scaled[..., 2] += robot_ankle_height(robot) - np.percentile(planted, 5)
+    smpl_ids = [JOINT_INDEX[j] for j in robot.mapped_smpl_joints]
+    offsets = geo.quat_wxyz_to_matrix(robot.rest_offsets_wxyz)  # (M, 3, 3)
+    return TeacherTargets(
+        positions=scaled[:, smpl_ids],
+        rotations=global_rot[:, smpl_ids] @ offsets,
+        contacts=contacts,
+        human_positions=scaled,
+        segment_scale=scales,
+        fps=clip.fps,
+    )

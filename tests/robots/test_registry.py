@@ -1,0 +1,64 @@
+"""Every registered robot loads offline, names real bodies/joints and has sane limits and size."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+
+from adamorph.motion.skeleton import SMPL_BODY_JOINTS
+from adamorph.robots.registry import load_registry, registry_hash
+
+EXPECTED_DOF = {
+    "unitree_g1": 29, "unitree_g1_with_hands": 43, "unitree_h1": 19, "booster_t1": 23,
+    "berkeley_humanoid": 12, "apptronik_apollo": 32, "robotis_op3": 20, "fourier_gr1t2": 32,
+    "fourier_gr2": 29, "fourier_gr3": 31, "pal_talos": 32, "atlas": 25,
+}  # fmt: skip
+
+
+def test_registry_covers_enough_robots_and_makers():
+    specs = load_registry()
+    assert len(specs) >= 12
+    assert len({s.maker for s in specs.values()}) >= 5
+    assert set(EXPECTED_DOF) <= set(specs)
+
+
+def test_robot_loads_with_expected_layout(robot):
+    assert robot.dof == EXPECTED_DOF[robot.name]
+    assert len(robot.joint_names) == robot.dof == len(set(robot.joint_names))
+    assert robot.model.nq == robot.dof + 7  # free root + hinge/slide joints
+    assert 0.25 < robot.height < 2.2, robot.height
+    assert 1.0 < robot.mass < 250.0, robot.mass
+    names = set(robot.tree.body_names)
+    assert all(t.body in names for t in robot.spec.body_map)
+    assert all(t.smpl_joint in SMPL_BODY_JOINTS for t in robot.spec.body_map)
+    assert {"pelvis", "left_knee", "right_knee", "left_ankle", "right_ankle"} <= set(robot.mapped_smpl_joints)
+
+
+def test_joint_ranges_sane(robot):
+    lo, hi = robot.joint_ranges.T
+    assert robot.joint_ranges.shape == (robot.dof, 2)
+    assert np.all(lo < hi)
+    finite = np.isfinite(robot.joint_ranges).all(axis=1)
+    assert np.all(hi[finite] - lo[finite] < 4 * np.pi)
+    assert np.all((robot.default_dof_pos >= lo) & (robot.default_dof_pos <= hi))
+
+
+def test_feet_and_offsets(robot):
+    pts = robot.foot_points
+    assert pts.shape == (2, 2, 3)
+    assert np.all(np.abs(pts) < 0.5)
+    q = robot.rest_offsets_wxyz
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-5)
+    assert all(0.2 < s < 2.0 for s in robot.spec.scale.values())
+
+
+def test_registry_hash_is_stable_and_content_sensitive(tmp_path):
+    from adamorph.robots.registry import default_robots_dir
+
+    for path in default_robots_dir().glob("*.toml"):
+        shutil.copy(path, tmp_path / path.name)
+    assert registry_hash(tmp_path) == registry_hash() == registry_hash()
+    target = tmp_path / "unitree_g1.toml"
+    target.write_text(target.read_text() + "\n# edited\n")
+    assert registry_hash(tmp_path) != registry_hash()
