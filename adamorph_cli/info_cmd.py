@@ -26,13 +26,14 @@ def info(files: tuple[Path, ...]) -> None:
         summary = summarize_mcap(path)
         console.print(f"[bold]{path}[/bold]")
         overview = Table(show_header=False, box=None, pad_edge=False)
-        for key in ("duration_s", "fps", "frames", "subject", "body_model"):
-            if summary.get(key) not in (None, ""):
-                overview.add_row(key, str(summary[key]))
+        for key in ("clip_name", "subject", "duration_s", "fps", "message_count", "chunk_count"):
+            value = summary.get(key)
+            if value not in (None, ""):
+                overview.add_row(key, f"{value:.3f}" if isinstance(value, float) else str(value))
         console.print(overview)
         topics = Table("topic", "schema", "messages", title="channels", title_justify="left")
         for topic in summary["topics"]:
-            topics.add_row(topic["topic"], topic["schema"], str(topic["messages"]))
+            topics.add_row(topic["topic"], topic["schema"], str(topic["message_count"]))
         console.print(topics)
         meta = Table("key", "value", title="metadata", title_justify="left")
         for name, record in summary.get("metadata", {}).items():

@@ -40,7 +40,9 @@ class TeacherConfig:
     contact_height_weight: float = 5.0
     contact_slide_weight: float = 20.0
     velocity_weight: float = 1e-3
-    acceleration_weight: float = 0.2
+    acceleration_weight: float = 0.2  # joint positions (rad / frame^2)
+    root_acceleration_weight: float = 50.0  # root position (m / frame^2); keeps contact switches smooth
+    root_rotation_acceleration_weight: float = 5.0
     posture_weight: float = 1e-4
     iterations: int = 8
     tolerance: float = 2e-3  # stop when the cost drops by less than this fraction
@@ -113,7 +115,9 @@ class TeacherSolver:
         self.foot_ids = np.repeat(robot.foot_body_ids, 2)  # left toe, left heel, right toe, right heel
         self.foot_points = robot.foot_points.reshape(4, 3)
         n = self.n
-        self.w_smooth = (np.full(n, config.velocity_weight), np.full(n, config.acceleration_weight))
+        accel = np.full(n, config.acceleration_weight)
+        accel[0:3], accel[3:6] = config.root_acceleration_weight, config.root_rotation_acceleration_weight
+        self.w_smooth = (np.full(n, config.velocity_weight), accel)
         self.posture = np.clip(robot.default_dof_pos, lo, hi)
 
     # ---- state helpers -------------------------------------------------------------------

@@ -1,0 +1,344 @@
+"""The project's MCAP files: write, read back and summarise a human motion clip.
+
+Topics (schemas in ``schemas/``, see its README):
+
+* ``/human/skeleton``  adamorph.v1.HumanSkeleton   one message at t = 0
+* ``/human/pose``      adamorph.v1.HumanPose        one per frame
+* ``/human/features``  adamorph.v1.CanonicalFeatures one per frame
+* ``/tf``              foxglove.FrameTransforms     one per frame: world -> pelvis, parent -> joint
+
+Log time of frame i is round(i / fps * 1e9) ns (the clip starts at 0); publish time is the same.
+A metadata record named "adamorph" carries the caller's provenance plus ``schema_version``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import os
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from mcap.reader import NonSeekingReader, make_reader
+from mcap.writer import MCAP0_MAGIC
+from mcap_protobuf.decoder import DecoderFactory
+from mcap_protobuf.schema import build_file_descriptor_set
+
+from adamorph import geometry as geo
+from adamorph.errors import InputError
+from adamorph.io import encoders, schemas
+from adamorph.io.atomic import atomic_output
+from adamorph.io.mcap_writer import FrameBatchMcapWriter
+from adamorph.motion.clip import HumanClip
+from adamorph.motion.features import CanonicalFeatures
+
+TOPIC_SKELETON = "/human/skeleton"
+TOPIC_POSE = "/human/pose"
+TOPIC_FEATURES = "/human/features"
+TOPIC_TF = "/tf"
+WORLD_FRAME = "world"
+METADATA_NAME = "adamorph"
+SCHEMA_VERSION_KEY = "schema_version"
+EXPECTED_SCHEMAS = {
+    TOPIC_SKELETON: "adamorph.v1.HumanSkeleton",
+    TOPIC_POSE: "adamorph.v1.HumanPose",
+    TOPIC_FEATURES: "adamorph.v1.CanonicalFeatures",
+}
+BATCH_FRAMES = 4096  # frames encoded per numpy batch: big enough to amortise, small for the cache
+# Chunk compression level. Float64 payloads compress only to ~55-60% whatever the level; level 3
+# (the mcap package's default) costs ~1.5x the CPU of level 1 here for 3% smaller files.
+ZSTD_LEVEL = 1
+
+
+class MCAPFormatError(InputError):
+    """An MCAP file is unreadable or is not the kind of file expected; the message names both."""
+
+
+def frame_log_times_ns(num_frames: int, fps: float) -> np.ndarray:
+    """Log time of each frame in integer nanoseconds since the start of the clip."""
+    if not fps > 0:
+        raise ValueError(f"fps must be positive, got {fps}")
+    return np.rint(np.arange(num_frames, dtype=np.float64) * (1e9 / fps)).astype(np.int64)
+
+
+# -- writing -------------------------------------------------------------------------------------
+def _check_shapes(clip: HumanClip, features: CanonicalFeatures, joint_positions: np.ndarray) -> None:
+    num_frames = clip.num_frames
+    num_joints = len(clip.joint_names)
+    expected = {
+        "clip.root_position": (clip.root_position, (num_frames, 3)),
+        "clip.root_rotation": (clip.root_rotation, (num_frames, 3, 3)),
+        "clip.local_rotations": (clip.local_rotations, (num_frames, num_joints - 1, 3, 3)),
+        "clip.rest_offsets": (clip.rest_offsets, (num_joints, 3)),
+        "features.linear_velocity": (features.linear_velocity, (num_frames, 3)),
+        "features.angular_velocity": (features.angular_velocity, (num_frames, 3)),
+        "features.projected_gravity": (features.projected_gravity, (num_frames, 3)),
+        "features.joint_rot6d": (features.joint_rot6d, (num_frames, num_joints - 1, 6)),
+        "joint_positions": (joint_positions, (num_frames, num_joints, 3)),
+    }
+    for name, (array, shape) in expected.items():
+        if np.shape(array) != shape:
+            raise ValueError(f"{name} has shape {np.shape(array)}, expected {shape}")
+
+
+def _skeleton_message(clip: HumanClip) -> Any:
+    skeleton = schemas.message_class("HumanSkeleton")(
+        joint_names=list(clip.joint_names), parents=list(clip.parents),
+        rest_offsets_m=np.asarray(clip.rest_offsets, dtype=np.float64).ravel().tolist(),
+        betas=np.asarray(clip.betas, dtype=np.float64).ravel().tolist(), gender=clip.gender,
+        subject=clip.subject, body_model=clip.body_model, source_fps=float(clip.source_fps),
+        fps=float(clip.fps), missing_joints=list(clip.missing_joints), clip_name=clip.name,
+        stature_m=float(clip.stature_m), source_file=clip.source_file,
+        source_format=clip.source_format)
+    skeleton.timestamp.FromNanoseconds(0)
+    return skeleton
+
+
+@functools.cache
+def _frame_transforms_schema() -> bytes:
+    return build_file_descriptor_set(FrameTransforms).SerializeToString()
+
+
+def write_human_mcap(path: str | os.PathLike, clip: HumanClip, features: CanonicalFeatures,
+                     joint_positions: np.ndarray, metadata: dict[str, str], *,
+                     zstd_level: int = ZSTD_LEVEL) -> None:
+    """Write ``clip`` (+ its features and FK joint positions (T, 22, 3)) as a Zstd-chunked MCAP.
+
+    The file appears atomically at ``path`` once complete. ``metadata`` (source file, format, fps,
+    body model, tool version, ...) is stored as the "adamorph" metadata record.
+    """
+    _check_shapes(clip, features, joint_positions)
+    log_times = frame_log_times_ns(clip.num_frames, clip.fps)
+    root_quat_xyzw = geo.matrix_to_quat_xyzw(clip.root_rotation)
+    local_quat_xyzw = geo.matrix_to_quat_xyzw(clip.local_rotations)
+    record = {str(k): str(v) for k, v in metadata.items()}
+    record[SCHEMA_VERSION_KEY] = schemas.SCHEMA_VERSION
+    with atomic_output(path) as stream:
+        writer = FrameBatchMcapWriter(stream, zstd_level=zstd_level)
+        try:
+            ids = {name: writer.add_schema(name, "protobuf", schemas.schema_data(name))
+                   for name in EXPECTED_SCHEMAS.values()}
+            ids["foxglove.FrameTransforms"] = writer.add_schema(
+                "foxglove.FrameTransforms", "protobuf", _frame_transforms_schema())
+            skeleton_channel = writer.add_channel(TOPIC_SKELETON, ids[EXPECTED_SCHEMAS[TOPIC_SKELETON]])
+            pose_channel = writer.add_channel(TOPIC_POSE, ids[EXPECTED_SCHEMAS[TOPIC_POSE]])
+            features_channel = writer.add_channel(TOPIC_FEATURES, ids[EXPECTED_SCHEMAS[TOPIC_FEATURES]])
+            tf_channel = writer.add_channel(TOPIC_TF, ids["foxglove.FrameTransforms"])
+            writer.add_metadata(METADATA_NAME, record)
+            writer.add_message(skeleton_channel, 0, _skeleton_message(clip).SerializeToString())
+            for start in range(0, clip.num_frames, BATCH_FRAMES):
+                batch = slice(start, min(start + BATCH_FRAMES, clip.num_frames))
+                times, frames = log_times[batch], np.arange(batch.start, batch.stop)
+                pose = encoders.human_pose_table(
+                    times, frames, clip.root_position[batch], root_quat_xyzw[batch],
+                    local_quat_xyzw[batch], joint_positions[batch])
+                feats = encoders.canonical_features_table(
+                    times, frames, features.linear_velocity[batch], features.angular_velocity[batch],
+                    features.projected_gravity[batch], features.joint_rot6d[batch])
+                tf = encoders.frame_transforms_table(
+                    times, clip.root_position[batch], root_quat_xyzw[batch], local_quat_xyzw[batch],
+                    clip.rest_offsets, clip.joint_names, clip.parents, WORLD_FRAME)
+                writer.add_frames(times, [(pose_channel, pose), (features_channel, feats),
+                                          (tf_channel, tf)], first_sequence=start)
+            writer.finish()
+        except BaseException:
+            writer.abort()
+            raise
+
+
+# -- reading -------------------------------------------------------------------------------------
+_TAIL_SIZE = 8 + 9 + 20  # footer record (opcode, length, 20-byte body) + closing magic
+
+
+@contextlib.contextmanager
+def _open_mcap(path: str | os.PathLike) -> Iterator[tuple[Any, BinaryIO]]:
+    """A seekable mcap reader and its file, after checking the magic bytes at both file ends."""
+    try:
+        handle = open(path, "rb")  # noqa: SIM115 - closed below
+    except OSError as exc:
+        raise MCAPFormatError(f"{path}: cannot open ({exc.strerror or exc})") from exc
+    with handle:
+        size = os.fstat(handle.fileno()).st_size
+        head = handle.read(len(MCAP0_MAGIC))
+        if head != MCAP0_MAGIC:
+            raise MCAPFormatError(f"{path}: not an MCAP file (bad magic bytes)")
+        handle.seek(max(0, size - len(MCAP0_MAGIC)))
+        if size < len(MCAP0_MAGIC) + _TAIL_SIZE or handle.read() != MCAP0_MAGIC:
+            raise MCAPFormatError(f"{path}: truncated MCAP file (no footer; was the write interrupted?)")
+        handle.seek(0)
+        yield make_reader(handle, validate_crcs=True, decoder_factories=[DecoderFactory()]), handle
+
+
+@contextlib.contextmanager
+def _library_errors(path: str | os.PathLike, doing: str) -> Iterator[None]:
+    """Turn any failure of the mcap/protobuf/zstd libraries on bad input into MCAPFormatError."""
+    try:
+        yield
+    except MCAPFormatError:
+        raise
+    except (Exception, struct.error) as exc:  # the libraries raise many unrelated types
+        raise MCAPFormatError(f"{path}: corrupt MCAP file while {doing} ({type(exc).__name__}: {exc})") from exc
+
+
+def _channels_by_topic(summary: Any) -> dict[str, tuple[Any, Any]]:
+    return {channel.topic: (channel, summary.schemas.get(channel.schema_id))
+            for channel in summary.channels.values()}
+
+
+def _require_human_channels(path: str | os.PathLike, summary: Any) -> None:
+    if summary is None:
+        raise MCAPFormatError(f"{path}: MCAP file has no summary section (not written by adamorph)")
+    channels = _channels_by_topic(summary)
+    for topic, schema_name in EXPECTED_SCHEMAS.items():
+        if topic not in channels:
+            found = ", ".join(sorted(channels)) or "none"
+            raise MCAPFormatError(f"{path}: missing channel {topic} (topics in file: {found})")
+        channel, schema = channels[topic]
+        if schema is None or schema.name != schema_name or schema.encoding != "protobuf":
+            got = "no schema" if schema is None else f"{schema.encoding} schema {schema.name!r}"
+            raise MCAPFormatError(f"{path}: channel {topic} has {got}, expected protobuf {schema_name!r}")
+
+
+def _stack(rows: list[Any], count: int, path: str | os.PathLike, field: str) -> np.ndarray:
+    array = np.asarray(rows, dtype=np.float64)
+    if array.ndim != 2 or array.shape[1] != count:
+        raise MCAPFormatError(f"{path}: field {field} has {array.shape[1:]} values per frame, expected {count}")
+    return array
+
+
+def read_human_mcap(path: str | os.PathLike) -> tuple[HumanClip, CanonicalFeatures, np.ndarray, dict[str, str]]:
+    """Read back what ``write_human_mcap`` wrote: (clip, features, joint positions (T, 22, 3), metadata).
+
+    Stored values (positions, quaternions, features, rest offsets, betas) come back bit-exact;
+    rotation matrices are rebuilt from the stored unit quaternions (round-off ~1e-16).
+    """
+    with _open_mcap(path) as (reader, _), _library_errors(path, "reading"):
+        summary = reader.get_summary()
+        _require_human_channels(path, summary)
+        metadata: dict[str, str] = {}
+        for record in reader.iter_metadata():
+            if record.name == METADATA_NAME:
+                metadata.update(record.metadata)
+        skeleton = None
+        pose: dict[str, list[Any]] = {k: [] for k in ("frame", "root_p", "root_q", "local_q", "joints")}
+        feats: dict[str, list[Any]] = {k: [] for k in ("frame", "lin", "ang", "grav", "rot6d")}
+        for _, channel, _, message in reader.iter_decoded_messages(
+                topics=list(EXPECTED_SCHEMAS), log_time_order=True):
+            if channel.topic == TOPIC_POSE:
+                pose["frame"].append(message.frame)
+                pose["root_p"].append(message.root_position_m)
+                pose["root_q"].append(message.root_quat_xyzw)
+                pose["local_q"].append(message.local_quat_xyzw)
+                pose["joints"].append(message.joint_positions_m)
+            elif channel.topic == TOPIC_FEATURES:
+                feats["frame"].append(message.frame)
+                feats["lin"].append(message.linear_velocity_mps)
+                feats["ang"].append(message.angular_velocity_radps)
+                feats["grav"].append(message.projected_gravity)
+                feats["rot6d"].append(message.joint_rot6d)
+            elif skeleton is None:
+                skeleton = message
+    if skeleton is None:
+        raise MCAPFormatError(f"{path}: channel {TOPIC_SKELETON} has no message")
+    num_frames = len(pose["frame"])
+    num_joints = len(skeleton.joint_names)
+    expected_frames = list(range(num_frames))
+    if pose["frame"] != expected_frames or feats["frame"] != expected_frames:
+        raise MCAPFormatError(f"{path}: {TOPIC_POSE} and {TOPIC_FEATURES} must hold frames 0..T-1 once each "
+                              f"({num_frames} pose, {len(feats['frame'])} feature messages)")
+    if len(skeleton.parents) != num_joints or len(skeleton.rest_offsets_m) != 3 * num_joints:
+        raise MCAPFormatError(f"{path}: {TOPIC_SKELETON} joint arrays disagree in length")
+    num_local = num_joints - 1
+    root_position = _stack(pose["root_p"], 3, path, "root_position_m") if num_frames else np.zeros((0, 3))
+    root_quat = _stack(pose["root_q"], 4, path, "root_quat_xyzw") if num_frames else np.zeros((0, 4))
+    local_quat = (_stack(pose["local_q"], 4 * num_local, path, "local_quat_xyzw") if num_frames
+                  else np.zeros((0, 4 * num_local))).reshape(num_frames, num_local, 4)
+    joints = (_stack(pose["joints"], 3 * num_joints, path, "joint_positions_m") if num_frames
+              else np.zeros((0, 3 * num_joints))).reshape(num_frames, num_joints, 3)
+
+    def feature(key: str, width: int, field: str) -> np.ndarray:
+        return _stack(feats[key], width, path, field) if num_frames else np.zeros((0, width))
+
+    features = CanonicalFeatures(
+        linear_velocity=feature("lin", 3, "linear_velocity_mps"),
+        angular_velocity=feature("ang", 3, "angular_velocity_radps"),
+        projected_gravity=feature("grav", 3, "projected_gravity"),
+        joint_rot6d=feature("rot6d", 6 * num_local, "joint_rot6d").reshape(num_frames, num_local, 6),
+    )
+    clip = HumanClip(
+        name=skeleton.clip_name, fps=skeleton.fps, root_position=root_position,
+        root_rotation=geo.quat_xyzw_to_matrix(root_quat), local_rotations=geo.quat_xyzw_to_matrix(local_quat),
+        betas=np.asarray(skeleton.betas, dtype=np.float64),
+        rest_offsets=np.asarray(skeleton.rest_offsets_m, dtype=np.float64).reshape(num_joints, 3),
+        body_model=skeleton.body_model, gender=skeleton.gender, source_file=skeleton.source_file,
+        source_format=skeleton.source_format, source_fps=skeleton.source_fps, subject=skeleton.subject,
+        missing_joints=list(skeleton.missing_joints), stature_m=skeleton.stature_m,
+        joint_names=tuple(skeleton.joint_names), parents=tuple(skeleton.parents),
+    )
+    return clip, features, joints, metadata
+
+
+# -- summary -------------------------------------------------------------------------------------
+def summarize_mcap(path: str | os.PathLike) -> dict[str, Any]:
+    """Topics (schema, message count), time span, fps, subject and metadata of any MCAP file.
+
+    Uses the summary section (statistics, channels, metadata index) when present; otherwise scans
+    the messages. fps and subject come from /human/skeleton when the file has one; otherwise fps is
+    estimated from the busiest topic's message rate.
+    """
+    with _open_mcap(path) as (reader, handle), _library_errors(path, "summarising"):
+        summary = reader.get_summary()
+        counts: dict[int, int] = {}
+        start_ns = end_ns = None
+        if summary is not None and summary.statistics is not None:
+            counts = dict(summary.statistics.channel_message_counts)
+            if summary.statistics.message_count:
+                start_ns = summary.statistics.message_start_time
+                end_ns = summary.statistics.message_end_time
+            channels, schemas_by_id = summary.channels, summary.schemas
+        else:  # no statistics: count by a front-to-back scan (needs no summary at all)
+            channels, schemas_by_id = {}, {}
+            handle.seek(0)
+            for schema, channel, message in NonSeekingReader(handle).iter_messages():
+                channels[channel.id] = channel
+                if schema is not None:
+                    schemas_by_id[schema.id] = schema
+                counts[channel.id] = counts.get(channel.id, 0) + 1
+                start_ns = message.log_time if start_ns is None else min(start_ns, message.log_time)
+                end_ns = message.log_time if end_ns is None else max(end_ns, message.log_time)
+        topics = []
+        for channel in sorted(channels.values(), key=lambda c: c.topic):
+            schema = schemas_by_id.get(channel.schema_id)
+            topics.append({"topic": channel.topic, "schema": schema.name if schema else "",
+                           "message_encoding": channel.message_encoding,
+                           "message_count": counts.get(channel.id, 0)})
+        metadata: dict[str, dict[str, str]] = {}
+        for record in reader.iter_metadata():
+            metadata.setdefault(record.name, {}).update(record.metadata)
+        fps, subject, clip_name = None, "", ""
+        if any(t["topic"] == TOPIC_SKELETON for t in topics):
+            for _, _, _, skeleton in reader.iter_decoded_messages(topics=[TOPIC_SKELETON]):
+                fps, subject, clip_name = skeleton.fps, skeleton.subject, skeleton.clip_name
+                break
+    span_s = (end_ns - start_ns) / 1e9 if start_ns is not None else 0.0
+    busiest = max((t["message_count"] for t in topics), default=0)
+    if fps is None and busiest > 1 and span_s > 0:
+        fps = (busiest - 1) / span_s
+    return {
+        "path": str(Path(path)),
+        "topics": topics,
+        "message_count": sum(t["message_count"] for t in topics),
+        "start_time_ns": start_ns,
+        "end_time_ns": end_ns,
+        # Human clips: frames x frame period (the last frame lasts 1/fps too); else the log-time span.
+        "duration_s": busiest / fps if fps and busiest else span_s,
+        "fps": fps,
+        "subject": subject,
+        "clip_name": clip_name,
+        "chunk_count": len(summary.chunk_indexes) if summary is not None else None,
+        "metadata": metadata,
+    }

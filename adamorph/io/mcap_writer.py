@@ -1,0 +1,247 @@
+"""A chunked MCAP writer that takes whole batches of frames as byte tables.
+
+Why not ``mcap.writer.Writer``: it costs ~4 us per ``add_message`` (Python record objects, one
+``Message`` per call, single-threaded zstd), i.e. ~12 us per frame for our three per-frame topics
+before compression, which alone caps ``convert`` below the 50k frames/s target. Here the Message
+records of a batch are rows of the same ``FrameTable`` as the protobuf payloads (a fixed 31-byte
+record header per message, built with numpy), chunks are cut at row boundaries and compressed on a
+thread pool (zstandard releases the GIL), and Message Index records are numpy arrays. Everything
+else (header, schema/channel/metadata records, summary, footer) is written with the ``mcap``
+package's own record classes, so the file layout follows the library's.
+"""
+
+from __future__ import annotations
+
+import struct
+import threading
+import zlib
+from collections import defaultdict, deque
+from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import BinaryIO
+
+import numpy as np
+import zstandard
+from mcap.opcode import Opcode
+from mcap.records import (
+    Channel, ChunkIndex, DataEnd, Footer, Header, Metadata, MetadataIndex, Schema, Statistics,
+    SummaryOffset,
+)  # fmt: skip
+from mcap.data_stream import RecordBuilder
+from mcap.writer import MCAP0_MAGIC
+
+from adamorph.io.wire import FrameTable
+
+# Message record: opcode u8, record length u64, channel u16, sequence u32, log time u64,
+# publish time u64 (little-endian, unaligned), then the payload.
+_MESSAGE_HEADER = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"),
+                            ("sequence", "<u4"), ("log_time", "<u8"), ("publish_time", "<u8")])
+_MESSAGE_FIELDS_SIZE = _MESSAGE_HEADER.itemsize - 9  # record length excludes opcode + length
+
+
+def _message_headers(channel_id: int, log_time_ns: np.ndarray, payload_lengths: np.ndarray,
+                     sequence: np.ndarray) -> np.ndarray:
+    headers = np.empty(len(log_time_ns), dtype=_MESSAGE_HEADER)
+    headers["opcode"] = Opcode.MESSAGE
+    headers["length"] = payload_lengths + _MESSAGE_FIELDS_SIZE
+    headers["channel"] = channel_id
+    headers["sequence"] = sequence
+    headers["log_time"] = log_time_ns
+    headers["publish_time"] = log_time_ns
+    return headers.view(np.uint8).reshape(len(log_time_ns), _MESSAGE_HEADER.itemsize)
+
+
+class _PendingChunk:
+    """A chunk cut from a batch, compressed in the background, written in order."""
+
+    def __init__(self, compressed: Future, start_time: int, end_time: int, size: int,
+                 index: dict[int, np.ndarray]) -> None:
+        self.compressed = compressed  # -> (compressed bytes, crc32 of the uncompressed bytes)
+        self.start_time, self.end_time, self.size = start_time, end_time, size
+        self.index = index  # channel -> (n, 2) uint64 [log time, offset in chunk]
+
+
+class FrameBatchMcapWriter:
+    """Write an MCAP file whose messages arrive as batches of frames (one message per channel each).
+
+    Usage: ``add_schema``/``add_channel`` first, then any mix of ``add_message`` (single messages,
+    e.g. a clip-level record) and ``add_frames``, ``add_metadata``, and finally ``finish``.
+    """
+
+    def __init__(self, stream: BinaryIO, *, chunk_size: int = 4 << 20, zstd_level: int = 1,
+                 threads: int = 2, profile: str = "", library: str = "adamorph") -> None:
+        self._stream = stream
+        self._chunk_size = chunk_size
+        self._zstd_level = zstd_level
+        self._local = threading.local()
+        self._pool = ThreadPoolExecutor(max_workers=max(1, threads), thread_name_prefix="mcap-zstd")
+        self._pending: deque[_PendingChunk] = deque()
+        self._schemas: list[Schema] = []
+        self._channels: list[Channel] = []
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._message_counts: dict[int, int] = defaultdict(int)
+        self._message_start_time: int | None = None
+        self._message_end_time = 0
+        self._finished = False
+        self._write_record(Header(profile=profile, library=library), magic=True)
+
+    # -- records ---------------------------------------------------------------------------------
+    def _write_record(self, record: object, magic: bool = False) -> tuple[int, int]:
+        builder = RecordBuilder()
+        record.write(builder)  # type: ignore[attr-defined]
+        data = builder.end()
+        if magic:
+            self._stream.write(MCAP0_MAGIC)
+        offset = self._stream.tell()
+        self._stream.write(data)
+        return offset, len(data)
+
+    def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+        schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
+        self._schemas.append(schema)
+        self._write_record(schema)
+        return schema.id
+
+    def add_channel(self, topic: str, schema_id: int, message_encoding: str = "protobuf",
+                    metadata: dict[str, str] | None = None) -> int:
+        channel = Channel(id=len(self._channels), topic=topic, message_encoding=message_encoding,
+                          schema_id=schema_id, metadata=dict(metadata or {}))
+        self._channels.append(channel)
+        self._write_record(channel)
+        return channel.id
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        offset, length = self._write_record(Metadata(name=name, metadata=dict(data)))
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
+
+    # -- messages --------------------------------------------------------------------------------
+    def add_message(self, channel_id: int, log_time_ns: int, data: bytes) -> None:
+        """One message, in a chunk of its own (for clip-level messages, not per-frame ones)."""
+        row = FrameTable(1).constant(data)
+        self.add_frames(np.array([log_time_ns], dtype=np.int64), [(channel_id, row)])
+
+    def add_frames(self, log_time_ns: np.ndarray, messages: Sequence[tuple[int, FrameTable]],
+                   first_sequence: int = 0) -> None:
+        """Frames ``log_time_ns`` (T,), each with one message per (channel id, T-row payload table).
+
+        Within a frame the messages are stored in the order given; frames must come in time order.
+        """
+        log_time_ns = np.asarray(log_time_ns, dtype=np.int64)
+        num_frames = len(log_time_ns)
+        if num_frames == 0:
+            return
+        if np.any(np.diff(log_time_ns) < 0) or log_time_ns[0] < 0:
+            raise ValueError("log times must be non-negative and non-decreasing")
+        sequence = first_sequence + np.arange(num_frames, dtype=np.int64)
+        rows = FrameTable(num_frames)
+        record_starts: dict[int, np.ndarray] = {}  # channel -> offset of its record in the row
+        for channel_id, payload in messages:
+            record_starts[channel_id] = rows.lengths.copy()
+            rows.raw(_message_headers(channel_id, log_time_ns, payload.lengths, sequence))
+            rows.extend(payload)
+            self._message_counts[channel_id] += num_frames
+        blob, row_starts = rows.to_bytes()
+        for start, stop in self._chunk_bounds(row_starts):
+            begin = int(row_starts[start])
+            index = {channel: np.stack([log_time_ns[start:stop],
+                                        row_starts[start:stop] + rel[start:stop] - begin], axis=1)
+                     for channel, rel in record_starts.items()}
+            data = memoryview(blob)[begin : int(row_starts[stop])]
+            self._pending.append(_PendingChunk(
+                self._pool.submit(self._compress, data), int(log_time_ns[start]),
+                int(log_time_ns[stop - 1]), len(data), index))
+        if self._message_start_time is None:
+            self._message_start_time = int(log_time_ns[0])
+        self._message_end_time = max(self._message_end_time, int(log_time_ns[-1]))
+        # Keep at most a couple of batches in flight; write what is done, in order.
+        while self._pending and (self._pending[0].compressed.done() or len(self._pending) > 64):
+            self._write_chunk(self._pending.popleft())
+
+    def _chunk_bounds(self, row_starts: np.ndarray) -> list[tuple[int, int]]:
+        num_rows = len(row_starts) - 1
+        targets = np.arange(self._chunk_size, int(row_starts[-1]), self._chunk_size)
+        cuts = np.unique(np.clip(np.searchsorted(row_starts, targets), 1, num_rows))
+        edges = [0, *[int(c) for c in cuts if 0 < c < num_rows], num_rows]
+        return list(zip(edges[:-1], edges[1:]))
+
+    def _compress(self, data: memoryview) -> tuple[bytes, int]:
+        compressor = getattr(self._local, "compressor", None)
+        if compressor is None:  # ZstdCompressor is not thread-safe: one per worker thread
+            compressor = self._local.compressor = zstandard.ZstdCompressor(level=self._zstd_level)
+        return compressor.compress(data), zlib.crc32(data)
+
+    def _write_chunk(self, chunk: _PendingChunk) -> None:
+        compressed, crc = chunk.compressed.result()
+        compression = b"zstd"
+        body = struct.pack("<QQQI", chunk.start_time, chunk.end_time, chunk.size, crc)
+        body += struct.pack("<I", len(compression)) + compression + struct.pack("<Q", len(compressed))
+        chunk_start = self._stream.tell()
+        self._stream.write(struct.pack("<BQ", Opcode.CHUNK, len(body) + len(compressed)))
+        self._stream.write(body)
+        self._stream.write(compressed)
+        chunk_length = self._stream.tell() - chunk_start
+        index_offsets: dict[int, int] = {}
+        index_start = self._stream.tell()
+        for channel_id, entries in chunk.index.items():
+            index_offsets[channel_id] = self._stream.tell()
+            payload = np.ascontiguousarray(entries, dtype="<u8").tobytes()
+            self._stream.write(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(payload), channel_id,
+                                           len(payload)))
+            self._stream.write(payload)
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=chunk.start_time, message_end_time=chunk.end_time,
+            chunk_start_offset=chunk_start, chunk_length=chunk_length,
+            message_index_offsets=index_offsets, message_index_length=self._stream.tell() - index_start,
+            compression="zstd", compressed_size=len(compressed), uncompressed_size=chunk.size))
+
+    # -- summary ---------------------------------------------------------------------------------
+    def finish(self) -> None:
+        """Write the remaining chunks, the summary section and the footer (does not close)."""
+        if self._finished:
+            return
+        self._finished = True
+        try:
+            while self._pending:
+                self._write_chunk(self._pending.popleft())
+        finally:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+        self._write_record(DataEnd(data_section_crc=0))  # 0 = not computed (allowed by the spec)
+        summary_start = self._stream.tell()
+        builder = RecordBuilder()
+        offsets: list[SummaryOffset] = []
+
+        def group(opcode: Opcode, records: Sequence[object]) -> None:
+            if not records:
+                return
+            start = builder.count
+            for record in records:
+                record.write(builder)  # type: ignore[attr-defined]
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
+                                         group_length=builder.count - start))
+
+        group(Opcode.SCHEMA, self._schemas)
+        group(Opcode.CHANNEL, self._channels)
+        group(Opcode.STATISTICS, [Statistics(
+            message_count=sum(self._message_counts.values()), schema_count=len(self._schemas),
+            channel_count=len(self._channels), attachment_count=0,
+            metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
+            message_start_time=self._message_start_time or 0, message_end_time=self._message_end_time,
+            channel_message_counts=dict(self._message_counts))])
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
+        summary_offset_start = summary_start + builder.count
+        for offset in offsets:
+            offset.write(builder)
+        summary = builder.end()
+        crc = zlib.crc32(summary)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start), crc)
+        self._stream.write(summary)
+        self._write_record(Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
+                                  summary_crc=crc))
+        self._stream.write(MCAP0_MAGIC)
+
+    def abort(self) -> None:
+        """Stop background work without writing anything more (on errors)."""
+        self._finished = True
+        self._pool.shutdown(wait=True, cancel_futures=True)

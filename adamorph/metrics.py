@@ -1,0 +1,91 @@
+"""Retargeting quality: the paper's two consistency figures and the standard physical checks.
+
+Paper (Sec. IV-E): Pearson correlation (PCC) of root speed, human vs robot, and of whole-body
+activity: the human's mean joint angular speed vs the robot's mean |dq/dt|. Plus: keypoint error
+against the scaled human targets, joint-limit violations, foot skating while planted, ground
+penetration, p95 jerk, self-collision frames.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from adamorph import geometry as geo
+from adamorph.motion.clip import HumanClip
+from adamorph.robots.robot import Robot
+from adamorph.robots.trajectory import RobotTrajectory
+
+SELF_COLLISION_DEPTH_M = 0.01  # ignore grazing contacts (mesh hulls touch at rest on many models)
+
+
+def pearson(a: np.ndarray, b: np.ndarray) -> float:
+    if len(a) < 3 or np.std(a) < 1e-12 or np.std(b) < 1e-12:
+        return float("nan")
+    return float(np.corrcoef(a, b)[0, 1])
+
+
+def speed(positions: np.ndarray, fps: float) -> np.ndarray:
+    return np.linalg.norm(np.diff(positions, axis=0), axis=-1) * fps
+
+
+def human_activity(local_rotations: np.ndarray, fps: float) -> np.ndarray:
+    """(T-1,) mean angular speed (rad/s) over the 21 body joints."""
+    rel = np.swapaxes(local_rotations[:-1], -1, -2) @ local_rotations[1:]
+    return np.linalg.norm(geo.so3_log(rel), axis=-1).mean(axis=1) * fps
+
+
+def robot_activity(dof_pos: np.ndarray, fps: float) -> np.ndarray:
+    return np.abs(np.diff(dof_pos, axis=0)).mean(axis=1) * fps
+
+
+def foot_points_world(robot: Robot, traj: RobotTrajectory) -> np.ndarray:
+    """(T, 4, 3) toe/heel contact points [left toe, left heel, right toe, right heel]."""
+    pos, rot = robot.fk(traj.root_pos, traj.root_quat_wxyz, traj.dof_pos, all_bodies=True)
+    ids = np.repeat(robot.foot_body_ids, 2)
+    return pos[:, ids] + np.einsum("tkij,kj->tki", rot[:, ids], robot.foot_points.reshape(4, 3))
+
+
+def self_collision_frames(robot: Robot, traj: RobotTrajectory, stride: int = 1) -> int:
+    """Frames where two non-adjacent robot bodies interpenetrate by more than 1 cm (MuJoCo contacts)."""
+    model = robot.model
+    data = mujoco.MjData(model)
+    frames = 0
+    for t in range(0, traj.num_frames, stride):
+        data.qpos[:] = robot.qpos(traj.root_pos[t], traj.root_quat_wxyz[t], traj.dof_pos[t])
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        for contact in data.contact[: data.ncon]:
+            b1, b2 = model.geom_bodyid[contact.geom1], model.geom_bodyid[contact.geom2]
+            if b1 == 0 or b2 == 0 or contact.dist > -SELF_COLLISION_DEPTH_M:
+                continue  # world/floor geoms, or shallow
+            frames += 1
+            break
+    return frames
+
+
+def evaluate(clip: HumanClip, robot: Robot, traj: RobotTrajectory, contacts: np.ndarray | None = None,
+             check_self_collision: bool = True) -> dict[str, float]:
+    """All metrics of one robot trajectory against its source clip."""
+    fps = traj.fps
+    out: dict[str, float] = {}
+    out["keypoint_error_mm"] = float(traj.keypoint_error_m.mean() * 1000) if traj.keypoint_error_m.size else float("nan")
+    lo, hi = traj.joint_range[:, 0], traj.joint_range[:, 1]
+    out["limit_violations"] = int(((traj.dof_pos < lo - 1e-9) | (traj.dof_pos > hi + 1e-9)).sum())
+    out["root_speed_pcc"] = pearson(speed(clip.root_position, clip.fps), speed(traj.root_pos, fps))
+    out["activity_pcc"] = pearson(human_activity(clip.local_rotations, clip.fps), robot_activity(traj.dof_pos, fps))
+    feet = foot_points_world(robot, traj)
+    out["penetration_mm"] = float(max(0.0, -feet[..., 2].min()) * 1000)
+    if contacts is not None and len(contacts) > 1:
+        planted = np.repeat(contacts, 2, axis=1)
+        both = planted[1:] & planted[:-1]
+        slide = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1) * fps
+        out["foot_skate_mps"] = float(slide[both].mean()) if both.any() else 0.0
+        lowest = feet[..., 2].reshape(-1, 2, 2).min(axis=2)  # per foot
+        out["planted_height_mm"] = float(np.abs(lowest[contacts]).mean() * 1000) if contacts.any() else 0.0
+    if traj.num_frames >= 4:
+        jerk = np.diff(traj.dof_pos, n=3, axis=0) * fps**3
+        out["jerk_p95_radps3"] = float(np.percentile(np.abs(jerk).mean(axis=1), 95))
+    if check_self_collision:
+        out["self_collision_frames"] = self_collision_frames(robot, traj)
+    return out
