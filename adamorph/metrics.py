@@ -10,13 +10,20 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from adamorph import geometry as geo
 from adamorph.motion.clip import HumanClip
+from adamorph.motion.skeleton import JOINT_INDEX, SMPL_BODY_PARENTS
 from adamorph.robots.robot import Robot
 from adamorph.robots.trajectory import RobotTrajectory
 
-SELF_COLLISION_DEPTH_M = 0.01  # ignore grazing contacts (mesh hulls touch at rest on many models)
+SELF_COLLISION_DEPTH_M = 0.01
+# The consistency PCCs correlate *envelopes*: finite differences of captured rotations carry
+# frame-to-frame noise (visible in every Bandai clip) that no retargeter should reproduce, so both
+# signals get the same Gaussian low-pass (sigma 67 ms = 2 frames at 30 fps) before correlating.
+# ``*_raw`` keys report the unfiltered figures too.
+ENVELOPE_SIGMA_S = 2.0 / 30.0  # ignore grazing contacts (mesh hulls touch at rest on many models)
 
 
 def pearson(a: np.ndarray, b: np.ndarray) -> float:
@@ -25,14 +32,36 @@ def pearson(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.corrcoef(a, b)[0, 1])
 
 
+def envelope_pcc(human: np.ndarray, robot: np.ndarray, fps: float) -> tuple[float, float]:
+    """(filtered, raw) Pearson correlation of two per-frame signals."""
+    sigma = ENVELOPE_SIGMA_S * fps
+    smooth = (gaussian_filter1d(human, sigma, mode="nearest"), gaussian_filter1d(robot, sigma, mode="nearest"))
+    return pearson(*smooth), pearson(human, robot)
+
+
 def speed(positions: np.ndarray, fps: float) -> np.ndarray:
     return np.linalg.norm(np.diff(positions, axis=0), axis=-1) * fps
 
 
-def human_activity(local_rotations: np.ndarray, fps: float) -> np.ndarray:
-    """(T-1,) mean angular speed (rad/s) over the 21 body joints."""
+def human_activity(local_rotations: np.ndarray, fps: float, joints: list[int] | None = None) -> np.ndarray:
+    """(T-1,) mean angular speed (rad/s) over body joints (indices 1..21; default all 21)."""
+    if joints is not None:
+        local_rotations = local_rotations[:, [j - 1 for j in joints]]
     rel = np.swapaxes(local_rotations[:-1], -1, -2) @ local_rotations[1:]
     return np.linalg.norm(geo.so3_log(rel), axis=-1).mean(axis=1) * fps
+
+
+def driving_joints(robot: Robot, missing: list[str]) -> list[int]:
+    """SMPL joints whose rotations move the robot's mapped bodies: each mapped joint and its
+    parent (a mapped knee body moves with the hip rotation), minus the pelvis and joints the
+    source lacks. Human activity is averaged over these, so both sides of the activity PCC
+    measure the same body parts (a robot without arms is not compared with arm motion)."""
+    chosen = set()
+    for name in robot.mapped_smpl_joints:
+        j = JOINT_INDEX[name]
+        chosen.update({j, SMPL_BODY_PARENTS[j]})
+    chosen -= {0, -1} | {JOINT_INDEX[m] for m in missing}
+    return sorted(chosen)
 
 
 def robot_activity(dof_pos: np.ndarray, fps: float) -> np.ndarray:
@@ -72,8 +101,10 @@ def evaluate(clip: HumanClip, robot: Robot, traj: RobotTrajectory, contacts: np.
     out["keypoint_error_mm"] = float(traj.keypoint_error_m.mean() * 1000) if traj.keypoint_error_m.size else float("nan")
     lo, hi = traj.joint_range[:, 0], traj.joint_range[:, 1]
     out["limit_violations"] = int(((traj.dof_pos < lo - 1e-9) | (traj.dof_pos > hi + 1e-9)).sum())
-    out["root_speed_pcc"] = pearson(speed(clip.root_position, clip.fps), speed(traj.root_pos, fps))
-    out["activity_pcc"] = pearson(human_activity(clip.local_rotations, clip.fps), robot_activity(traj.dof_pos, fps))
+    out["root_speed_pcc"], out["root_speed_pcc_raw"] = envelope_pcc(
+        speed(clip.root_position, clip.fps), speed(traj.root_pos, fps), fps)
+    human = human_activity(clip.local_rotations, clip.fps, driving_joints(robot, clip.missing_joints))
+    out["activity_pcc"], out["activity_pcc_raw"] = envelope_pcc(human, robot_activity(traj.dof_pos, fps), fps)
     feet = foot_points_world(robot, traj)
     out["penetration_mm"] = float(max(0.0, -feet[..., 2].min()) * 1000)
     if contacts is not None and len(contacts) > 1:

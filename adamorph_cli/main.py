@@ -42,10 +42,12 @@ def cli(ctx: click.Context, debug: bool) -> None:
 
 
 def _register() -> None:
-    from adamorph_cli import convert_cmd, info_cmd  # noqa: PLC0415 - avoid import cycles
+    from adamorph_cli import convert_cmd, ik_cmd, info_cmd, robots_cmd  # noqa: PLC0415 - avoid import cycles
 
     cli.add_command(convert_cmd.convert)
     cli.add_command(info_cmd.info)
+    cli.add_command(ik_cmd.ik)
+    cli.add_command(robots_cmd.robots)
 
 
 _register()

@@ -54,31 +54,54 @@ def _quaternion_table(quat_xyzw: np.ndarray) -> FrameTable:
     return FrameTable(quat_xyzw.shape[0]).double_fields(1, quat_xyzw)  # foxglove.Quaternion: x, y, z, w
 
 
+def transforms_table(time_ns: np.ndarray,
+                     transforms: Sequence[tuple[str, str, np.ndarray, np.ndarray]]) -> FrameTable:
+    """foxglove.FrameTransforms rows from (parent frame, child frame, translation (T, 3),
+    rotation_xyzw (T, 4)) per transform, all stamped with the row's time.
+
+    A translation or rotation that is the same in every row may be passed as a broadcast view
+    (stride 0): it is then encoded once as a constant block.
+    """
+    stamp = timestamp_table(time_ns)  # shared by all transforms of a frame
+    table = FrameTable(len(time_ns))
+    for parent, child, translation, rotation_xyzw in transforms:
+        transform = FrameTable(len(time_ns))  # foxglove.FrameTransform
+        transform.message_field(1, stamp)
+        transform.string_field(2, parent)
+        transform.string_field(3, child)
+        transform.message_field(4, _vector3_table(np.asarray(translation)))
+        transform.message_field(5, _quaternion_table(np.asarray(rotation_xyzw)))
+        table.message_field(1, transform)  # FrameTransforms.transforms
+    return table
+
+
 def frame_transforms_table(time_ns: np.ndarray, root_position_m: np.ndarray, root_quat_xyzw: np.ndarray,
                            local_quat_xyzw: np.ndarray, rest_offsets_m: np.ndarray,
                            joint_names: Sequence[str], parents: Sequence[int],
                            world_frame: str = "world") -> FrameTable:
-    """foxglove.FrameTransforms rows: world -> root joint, then parent -> child per joint.
+    """foxglove.FrameTransforms rows of a skeleton: world -> root joint, then parent -> child per joint.
 
     Joint j's transform places its frame in its parent's frame: translation = rest offset (fixed),
     rotation = local rotation (``local_quat_xyzw[:, j - 1]``); this is exactly forward kinematics.
     """
     num_frames = len(time_ns)
-    stamp = timestamp_table(time_ns)  # shared by all transforms of a frame
     rest_offsets_m = np.asarray(rest_offsets_m, dtype=np.float64)
-    table = FrameTable(num_frames)
-    for joint, child in enumerate(joint_names):
-        if joint == 0:
-            parent, translation, rotation = world_frame, root_position_m, root_quat_xyzw
-        else:
-            parent = joint_names[parents[joint]]
-            translation = np.broadcast_to(rest_offsets_m[joint], (num_frames, 3))
-            rotation = local_quat_xyzw[:, joint - 1]
-        transform = FrameTable(num_frames)  # foxglove.FrameTransform
-        transform.message_field(1, stamp)
-        transform.string_field(2, parent)
-        transform.string_field(3, child)
-        transform.message_field(4, _vector3_table(np.asarray(translation)))
-        transform.message_field(5, _quaternion_table(np.asarray(rotation)))
-        table.message_field(1, transform)  # FrameTransforms.transforms
-    return table
+    transforms = [(world_frame, joint_names[0], root_position_m, root_quat_xyzw)]
+    for joint in range(1, len(joint_names)):
+        transforms.append((joint_names[parents[joint]], joint_names[joint],
+                           np.broadcast_to(rest_offsets_m[joint], (num_frames, 3)),
+                           local_quat_xyzw[:, joint - 1]))
+    return transforms_table(time_ns, transforms)
+
+
+def robot_state_table(time_ns: np.ndarray, frames: np.ndarray, root_position_m: np.ndarray,
+                      root_quat_xyzw: np.ndarray, dof_pos_rad: np.ndarray,
+                      tracking_residual_m: np.ndarray) -> FrameTable:
+    """adamorph.v1.RobotState rows; arrays are (T, 3), (T, 4), (T, N), (T,)."""
+    table = FrameTable(len(time_ns))
+    table.message_field(1, timestamp_table(time_ns))
+    table.varint_field(2, _frame_numbers(frames))
+    table.packed_doubles(3, root_position_m)
+    table.packed_doubles(4, root_quat_xyzw)
+    table.packed_doubles(5, dof_pos_rad)
+    return table.double_fields(6, np.asarray(tracking_residual_m, dtype=np.float64).reshape(-1, 1))

@@ -32,7 +32,8 @@ from adamorph import geometry as geo
 from adamorph.errors import InputError
 from adamorph.io import encoders, schemas
 from adamorph.io.atomic import atomic_output
-from adamorph.io.mcap_writer import FrameBatchMcapWriter
+from adamorph.io.mcap_writer import FrameBatchMcapWriter, FrameStream, write_frame_streams
+from adamorph.io.wire import FrameTable
 from adamorph.motion.clip import HumanClip
 from adamorph.motion.features import CanonicalFeatures
 
@@ -99,8 +100,67 @@ def _skeleton_message(clip: HumanClip) -> Any:
 
 
 @functools.cache
-def _frame_transforms_schema() -> bytes:
+def frame_transforms_schema() -> bytes:
+    """The foxglove.FrameTransforms schema record data (Foxglove's published descriptor)."""
     return build_file_descriptor_set(FrameTransforms).SerializeToString()
+
+
+_frame_transforms_schema = frame_transforms_schema  # old name (benchmarks/mcap_write.py)
+
+
+class HumanStream:
+    """The human topics of one clip as a ``FrameStream`` (skeleton once; pose, features, /tf per frame)."""
+
+    def __init__(self, clip: HumanClip, features: CanonicalFeatures, joint_positions: np.ndarray) -> None:
+        _check_shapes(clip, features, joint_positions)
+        self.clip, self.features, self.joint_positions = clip, features, joint_positions
+        self.root_quat_xyzw = geo.matrix_to_quat_xyzw(clip.root_rotation)
+        self.local_quat_xyzw = geo.matrix_to_quat_xyzw(clip.local_rotations)
+        self._channels: dict[str, int] = {}
+
+    def open(self, writer: FrameBatchMcapWriter) -> list[tuple[int, bytes]]:
+        ids = {name: writer.schema_id(name, "protobuf", schemas.schema_data(name))
+               for name in EXPECTED_SCHEMAS.values()}
+        ids["foxglove.FrameTransforms"] = writer.schema_id(
+            "foxglove.FrameTransforms", "protobuf", frame_transforms_schema())
+        for topic, schema_name in EXPECTED_SCHEMAS.items():
+            self._channels[topic] = writer.add_channel(topic, ids[schema_name])
+        self._channels[TOPIC_TF] = writer.add_channel(TOPIC_TF, ids["foxglove.FrameTransforms"])
+        return [(self._channels[TOPIC_SKELETON], _skeleton_message(self.clip).SerializeToString())]
+
+    def frame_bytes(self) -> int:
+        joints = len(self.clip.joint_names)
+        return 8 * (3 + 4 + 4 * (joints - 1) + 3 * joints) + 8 * (9 + 6 * (joints - 1)) + 140 * joints
+
+    def frame_tables(self, log_time_ns: np.ndarray, frames: slice) -> list[tuple[int, FrameTable]]:
+        clip, features, batch = self.clip, self.features, frames
+        numbers = np.arange(batch.start, batch.stop)
+        root_q, local_q = self.root_quat_xyzw[batch], self.local_quat_xyzw[batch]
+        pose = encoders.human_pose_table(log_time_ns, numbers, clip.root_position[batch], root_q, local_q,
+                                         self.joint_positions[batch])
+        feats = encoders.canonical_features_table(
+            log_time_ns, numbers, features.linear_velocity[batch], features.angular_velocity[batch],
+            features.projected_gravity[batch], features.joint_rot6d[batch])
+        tf = encoders.frame_transforms_table(log_time_ns, clip.root_position[batch], root_q, local_q,
+                                             clip.rest_offsets, clip.joint_names, clip.parents, WORLD_FRAME)
+        return [(self._channels[TOPIC_POSE], pose), (self._channels[TOPIC_FEATURES], feats),
+                (self._channels[TOPIC_TF], tf)]
+
+
+def metadata_records(metadata: dict[str, str]) -> dict[str, dict[str, str]]:
+    """The file's metadata records: the caller's provenance plus ``schema_version``."""
+    record = {str(k): str(v) for k, v in metadata.items()}
+    record[SCHEMA_VERSION_KEY] = schemas.SCHEMA_VERSION
+    return {METADATA_NAME: record}
+
+
+def write_streams_mcap(path: str | os.PathLike, clip: HumanClip, streams: list[FrameStream],
+                       metadata: dict[str, str], *, zstd_level: int = ZSTD_LEVEL) -> None:
+    """Write frame-aligned ``streams`` on the clip's frame times, atomically at ``path``."""
+    log_times = frame_log_times_ns(clip.num_frames, clip.fps)
+    with atomic_output(path) as stream:
+        write_frame_streams(stream, log_times, streams, metadata_records(metadata),
+                            max_batch_frames=BATCH_FRAMES, zstd_level=zstd_level)
 
 
 def write_human_mcap(path: str | os.PathLike, clip: HumanClip, features: CanonicalFeatures,
@@ -111,43 +171,8 @@ def write_human_mcap(path: str | os.PathLike, clip: HumanClip, features: Canonic
     The file appears atomically at ``path`` once complete. ``metadata`` (source file, format, fps,
     body model, tool version, ...) is stored as the "adamorph" metadata record.
     """
-    _check_shapes(clip, features, joint_positions)
-    log_times = frame_log_times_ns(clip.num_frames, clip.fps)
-    root_quat_xyzw = geo.matrix_to_quat_xyzw(clip.root_rotation)
-    local_quat_xyzw = geo.matrix_to_quat_xyzw(clip.local_rotations)
-    record = {str(k): str(v) for k, v in metadata.items()}
-    record[SCHEMA_VERSION_KEY] = schemas.SCHEMA_VERSION
-    with atomic_output(path) as stream:
-        writer = FrameBatchMcapWriter(stream, zstd_level=zstd_level)
-        try:
-            ids = {name: writer.add_schema(name, "protobuf", schemas.schema_data(name))
-                   for name in EXPECTED_SCHEMAS.values()}
-            ids["foxglove.FrameTransforms"] = writer.add_schema(
-                "foxglove.FrameTransforms", "protobuf", _frame_transforms_schema())
-            skeleton_channel = writer.add_channel(TOPIC_SKELETON, ids[EXPECTED_SCHEMAS[TOPIC_SKELETON]])
-            pose_channel = writer.add_channel(TOPIC_POSE, ids[EXPECTED_SCHEMAS[TOPIC_POSE]])
-            features_channel = writer.add_channel(TOPIC_FEATURES, ids[EXPECTED_SCHEMAS[TOPIC_FEATURES]])
-            tf_channel = writer.add_channel(TOPIC_TF, ids["foxglove.FrameTransforms"])
-            writer.add_metadata(METADATA_NAME, record)
-            writer.add_message(skeleton_channel, 0, _skeleton_message(clip).SerializeToString())
-            for start in range(0, clip.num_frames, BATCH_FRAMES):
-                batch = slice(start, min(start + BATCH_FRAMES, clip.num_frames))
-                times, frames = log_times[batch], np.arange(batch.start, batch.stop)
-                pose = encoders.human_pose_table(
-                    times, frames, clip.root_position[batch], root_quat_xyzw[batch],
-                    local_quat_xyzw[batch], joint_positions[batch])
-                feats = encoders.canonical_features_table(
-                    times, frames, features.linear_velocity[batch], features.angular_velocity[batch],
-                    features.projected_gravity[batch], features.joint_rot6d[batch])
-                tf = encoders.frame_transforms_table(
-                    times, clip.root_position[batch], root_quat_xyzw[batch], local_quat_xyzw[batch],
-                    clip.rest_offsets, clip.joint_names, clip.parents, WORLD_FRAME)
-                writer.add_frames(times, [(pose_channel, pose), (features_channel, feats),
-                                          (tf_channel, tf)], first_sequence=start)
-            writer.finish()
-        except BaseException:
-            writer.abort()
-            raise
+    write_streams_mcap(path, clip, [HumanStream(clip, features, joint_positions)], metadata,
+                       zstd_level=zstd_level)
 
 
 # -- reading -------------------------------------------------------------------------------------
@@ -155,7 +180,7 @@ _TAIL_SIZE = 8 + 9 + 20  # footer record (opcode, length, 20-byte body) + closin
 
 
 @contextlib.contextmanager
-def _open_mcap(path: str | os.PathLike) -> Iterator[tuple[Any, BinaryIO]]:
+def open_mcap(path: str | os.PathLike) -> Iterator[tuple[Any, BinaryIO]]:
     """A seekable mcap reader and its file, after checking the magic bytes at both file ends."""
     try:
         handle = open(path, "rb")  # noqa: SIM115 - closed below
@@ -174,7 +199,7 @@ def _open_mcap(path: str | os.PathLike) -> Iterator[tuple[Any, BinaryIO]]:
 
 
 @contextlib.contextmanager
-def _library_errors(path: str | os.PathLike, doing: str) -> Iterator[None]:
+def library_errors(path: str | os.PathLike, doing: str) -> Iterator[None]:
     """Turn any failure of the mcap/protobuf/zstd libraries on bad input into MCAPFormatError."""
     try:
         yield
@@ -184,15 +209,15 @@ def _library_errors(path: str | os.PathLike, doing: str) -> Iterator[None]:
         raise MCAPFormatError(f"{path}: corrupt MCAP file while {doing} ({type(exc).__name__}: {exc})") from exc
 
 
-def _channels_by_topic(summary: Any) -> dict[str, tuple[Any, Any]]:
+def channels_by_topic(summary: Any) -> dict[str, tuple[Any, Any]]:
     return {channel.topic: (channel, summary.schemas.get(channel.schema_id))
             for channel in summary.channels.values()}
 
 
-def _require_human_channels(path: str | os.PathLike, summary: Any) -> None:
+def require_human_channels(path: str | os.PathLike, summary: Any) -> None:
     if summary is None:
         raise MCAPFormatError(f"{path}: MCAP file has no summary section (not written by adamorph)")
-    channels = _channels_by_topic(summary)
+    channels = channels_by_topic(summary)
     for topic, schema_name in EXPECTED_SCHEMAS.items():
         if topic not in channels:
             found = ", ".join(sorted(channels)) or "none"
@@ -203,11 +228,95 @@ def _require_human_channels(path: str | os.PathLike, summary: Any) -> None:
             raise MCAPFormatError(f"{path}: channel {topic} has {got}, expected protobuf {schema_name!r}")
 
 
-def _stack(rows: list[Any], count: int, path: str | os.PathLike, field: str) -> np.ndarray:
-    array = np.asarray(rows, dtype=np.float64)
+def stack_rows(rows: list[Any], num_rows: int, count: int, path: str | os.PathLike, field: str) -> np.ndarray:
+    """(num_rows, count) float64 array of a repeated field read from ``num_rows`` messages."""
+    if num_rows == 0:
+        return np.zeros((0, count))
+    try:
+        array = np.asarray(rows, dtype=np.float64)
+    except ValueError:  # ragged: messages disagree in length
+        array = np.zeros((0, 0))
     if array.ndim != 2 or array.shape[1] != count:
         raise MCAPFormatError(f"{path}: field {field} has {array.shape[1:]} values per frame, expected {count}")
     return array
+
+
+def read_metadata(reader: Any) -> dict[str, str]:
+    """The "adamorph" metadata record (empty if the file has none)."""
+    metadata: dict[str, str] = {}
+    for record in reader.iter_metadata():
+        if record.name == METADATA_NAME:
+            metadata.update(record.metadata)
+    return metadata
+
+
+class HumanCollector:
+    """Gathers the decoded human messages of a file and rebuilds the clip from them."""
+
+    topics = tuple(EXPECTED_SCHEMAS)
+
+    def __init__(self) -> None:
+        self.skeleton: Any = None
+        self.pose: dict[str, list[Any]] = {k: [] for k in ("frame", "root_p", "root_q", "local_q", "joints")}
+        self.feats: dict[str, list[Any]] = {k: [] for k in ("frame", "lin", "ang", "grav", "rot6d")}
+
+    def add(self, topic: str, message: Any) -> None:
+        pose, feats = self.pose, self.feats
+        if topic == TOPIC_POSE:
+            pose["frame"].append(message.frame)
+            pose["root_p"].append(message.root_position_m)
+            pose["root_q"].append(message.root_quat_xyzw)
+            pose["local_q"].append(message.local_quat_xyzw)
+            pose["joints"].append(message.joint_positions_m)
+        elif topic == TOPIC_FEATURES:
+            feats["frame"].append(message.frame)
+            feats["lin"].append(message.linear_velocity_mps)
+            feats["ang"].append(message.angular_velocity_radps)
+            feats["grav"].append(message.projected_gravity)
+            feats["rot6d"].append(message.joint_rot6d)
+        elif topic == TOPIC_SKELETON and self.skeleton is None:
+            self.skeleton = message
+
+    def result(self, path: str | os.PathLike) -> tuple[HumanClip, CanonicalFeatures, np.ndarray]:
+        skeleton, pose, feats = self.skeleton, self.pose, self.feats
+        if skeleton is None:
+            raise MCAPFormatError(f"{path}: channel {TOPIC_SKELETON} has no message")
+        num_frames = len(pose["frame"])
+        num_joints = len(skeleton.joint_names)
+        expected_frames = list(range(num_frames))
+        if pose["frame"] != expected_frames or feats["frame"] != expected_frames:
+            raise MCAPFormatError(f"{path}: {TOPIC_POSE} and {TOPIC_FEATURES} must hold frames 0..T-1 once each "
+                                  f"({num_frames} pose, {len(feats['frame'])} feature messages)")
+        if len(skeleton.parents) != num_joints or len(skeleton.rest_offsets_m) != 3 * num_joints:
+            raise MCAPFormatError(f"{path}: {TOPIC_SKELETON} joint arrays disagree in length")
+        num_local = num_joints - 1
+        root_position = stack_rows(pose["root_p"], num_frames, 3, path, "root_position_m")
+        root_quat = stack_rows(pose["root_q"], num_frames, 4, path, "root_quat_xyzw")
+        local_quat = stack_rows(pose["local_q"], num_frames, 4 * num_local, path,
+                                "local_quat_xyzw").reshape(num_frames, num_local, 4)
+        joints = stack_rows(pose["joints"], num_frames, 3 * num_joints, path,
+                            "joint_positions_m").reshape(num_frames, num_joints, 3)
+
+        def feature(key: str, width: int, field: str) -> np.ndarray:
+            return stack_rows(feats[key], num_frames, width, path, field)
+
+        features = CanonicalFeatures(
+            linear_velocity=feature("lin", 3, "linear_velocity_mps"),
+            angular_velocity=feature("ang", 3, "angular_velocity_radps"),
+            projected_gravity=feature("grav", 3, "projected_gravity"),
+            joint_rot6d=feature("rot6d", 6 * num_local, "joint_rot6d").reshape(num_frames, num_local, 6),
+        )
+        clip = HumanClip(
+            name=skeleton.clip_name, fps=skeleton.fps, root_position=root_position,
+            root_rotation=geo.quat_xyzw_to_matrix(root_quat), local_rotations=geo.quat_xyzw_to_matrix(local_quat),
+            betas=np.asarray(skeleton.betas, dtype=np.float64),
+            rest_offsets=np.asarray(skeleton.rest_offsets_m, dtype=np.float64).reshape(num_joints, 3),
+            body_model=skeleton.body_model, gender=skeleton.gender, source_file=skeleton.source_file,
+            source_format=skeleton.source_format, source_fps=skeleton.source_fps, subject=skeleton.subject,
+            missing_joints=list(skeleton.missing_joints), stature_m=skeleton.stature_m,
+            joint_names=tuple(skeleton.joint_names), parents=tuple(skeleton.parents),
+        )
+        return clip, features, joints
 
 
 def read_human_mcap(path: str | os.PathLike) -> tuple[HumanClip, CanonicalFeatures, np.ndarray, dict[str, str]]:
@@ -216,70 +325,14 @@ def read_human_mcap(path: str | os.PathLike) -> tuple[HumanClip, CanonicalFeatur
     Stored values (positions, quaternions, features, rest offsets, betas) come back bit-exact;
     rotation matrices are rebuilt from the stored unit quaternions (round-off ~1e-16).
     """
-    with _open_mcap(path) as (reader, _), _library_errors(path, "reading"):
-        summary = reader.get_summary()
-        _require_human_channels(path, summary)
-        metadata: dict[str, str] = {}
-        for record in reader.iter_metadata():
-            if record.name == METADATA_NAME:
-                metadata.update(record.metadata)
-        skeleton = None
-        pose: dict[str, list[Any]] = {k: [] for k in ("frame", "root_p", "root_q", "local_q", "joints")}
-        feats: dict[str, list[Any]] = {k: [] for k in ("frame", "lin", "ang", "grav", "rot6d")}
-        for _, channel, _, message in reader.iter_decoded_messages(
-                topics=list(EXPECTED_SCHEMAS), log_time_order=True):
-            if channel.topic == TOPIC_POSE:
-                pose["frame"].append(message.frame)
-                pose["root_p"].append(message.root_position_m)
-                pose["root_q"].append(message.root_quat_xyzw)
-                pose["local_q"].append(message.local_quat_xyzw)
-                pose["joints"].append(message.joint_positions_m)
-            elif channel.topic == TOPIC_FEATURES:
-                feats["frame"].append(message.frame)
-                feats["lin"].append(message.linear_velocity_mps)
-                feats["ang"].append(message.angular_velocity_radps)
-                feats["grav"].append(message.projected_gravity)
-                feats["rot6d"].append(message.joint_rot6d)
-            elif skeleton is None:
-                skeleton = message
-    if skeleton is None:
-        raise MCAPFormatError(f"{path}: channel {TOPIC_SKELETON} has no message")
-    num_frames = len(pose["frame"])
-    num_joints = len(skeleton.joint_names)
-    expected_frames = list(range(num_frames))
-    if pose["frame"] != expected_frames or feats["frame"] != expected_frames:
-        raise MCAPFormatError(f"{path}: {TOPIC_POSE} and {TOPIC_FEATURES} must hold frames 0..T-1 once each "
-                              f"({num_frames} pose, {len(feats['frame'])} feature messages)")
-    if len(skeleton.parents) != num_joints or len(skeleton.rest_offsets_m) != 3 * num_joints:
-        raise MCAPFormatError(f"{path}: {TOPIC_SKELETON} joint arrays disagree in length")
-    num_local = num_joints - 1
-    root_position = _stack(pose["root_p"], 3, path, "root_position_m") if num_frames else np.zeros((0, 3))
-    root_quat = _stack(pose["root_q"], 4, path, "root_quat_xyzw") if num_frames else np.zeros((0, 4))
-    local_quat = (_stack(pose["local_q"], 4 * num_local, path, "local_quat_xyzw") if num_frames
-                  else np.zeros((0, 4 * num_local))).reshape(num_frames, num_local, 4)
-    joints = (_stack(pose["joints"], 3 * num_joints, path, "joint_positions_m") if num_frames
-              else np.zeros((0, 3 * num_joints))).reshape(num_frames, num_joints, 3)
-
-    def feature(key: str, width: int, field: str) -> np.ndarray:
-        return _stack(feats[key], width, path, field) if num_frames else np.zeros((0, width))
-
-    features = CanonicalFeatures(
-        linear_velocity=feature("lin", 3, "linear_velocity_mps"),
-        angular_velocity=feature("ang", 3, "angular_velocity_radps"),
-        projected_gravity=feature("grav", 3, "projected_gravity"),
-        joint_rot6d=feature("rot6d", 6 * num_local, "joint_rot6d").reshape(num_frames, num_local, 6),
-    )
-    clip = HumanClip(
-        name=skeleton.clip_name, fps=skeleton.fps, root_position=root_position,
-        root_rotation=geo.quat_xyzw_to_matrix(root_quat), local_rotations=geo.quat_xyzw_to_matrix(local_quat),
-        betas=np.asarray(skeleton.betas, dtype=np.float64),
-        rest_offsets=np.asarray(skeleton.rest_offsets_m, dtype=np.float64).reshape(num_joints, 3),
-        body_model=skeleton.body_model, gender=skeleton.gender, source_file=skeleton.source_file,
-        source_format=skeleton.source_format, source_fps=skeleton.source_fps, subject=skeleton.subject,
-        missing_joints=list(skeleton.missing_joints), stature_m=skeleton.stature_m,
-        joint_names=tuple(skeleton.joint_names), parents=tuple(skeleton.parents),
-    )
-    return clip, features, joints, metadata
+    human = HumanCollector()
+    with open_mcap(path) as (reader, _), library_errors(path, "reading"):
+        require_human_channels(path, reader.get_summary())
+        metadata = read_metadata(reader)
+        for _, channel, _, message in reader.iter_decoded_messages(topics=list(human.topics),
+                                                                    log_time_order=True):
+            human.add(channel.topic, message)
+    return (*human.result(path), metadata)
 
 
 # -- summary -------------------------------------------------------------------------------------
@@ -290,7 +343,7 @@ def summarize_mcap(path: str | os.PathLike) -> dict[str, Any]:
     the messages. fps and subject come from /human/skeleton when the file has one; otherwise fps is
     estimated from the busiest topic's message rate.
     """
-    with _open_mcap(path) as (reader, handle), _library_errors(path, "summarising"):
+    with open_mcap(path) as (reader, handle), library_errors(path, "summarising"):
         summary = reader.get_summary()
         counts: dict[int, int] = {}
         start_ns = end_ns = None

@@ -16,9 +16,9 @@ import struct
 import threading
 import zlib
 from collections import defaultdict, deque
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
-from typing import BinaryIO
+from typing import BinaryIO, Protocol
 
 import numpy as np
 import zstandard
@@ -102,6 +102,13 @@ class FrameBatchMcapWriter:
         self._schemas.append(schema)
         self._write_record(schema)
         return schema.id
+
+    def schema_id(self, name: str, encoding: str, data: bytes) -> int:
+        """The id of schema ``name``, added on first use (several streams may share a schema)."""
+        for schema in self._schemas:
+            if schema.name == name and schema.encoding == encoding and schema.data == data:
+                return schema.id
+        return self.add_schema(name, encoding, data)
 
     def add_channel(self, topic: str, schema_id: int, message_encoding: str = "protobuf",
                     metadata: dict[str, str] | None = None) -> int:
@@ -245,3 +252,56 @@ class FrameBatchMcapWriter:
         """Stop background work without writing anything more (on errors)."""
         self._finished = True
         self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+# -- frame streams -------------------------------------------------------------------------------
+# Target size of one batch of encoded frames (all streams together): the batch's byte table plus
+# its numpy intermediates stay in memory at once.
+TARGET_BATCH_BYTES = 32 << 20
+
+
+class FrameStream(Protocol):
+    """A group of topics written frame by frame alongside others (a human clip, a robot motion).
+
+    ``write_frame_streams`` calls ``open`` once (add schemas and channels; return the one-off
+    messages as (channel id, payload) pairs, logged at t = 0), then ``frame_tables`` per batch of
+    frames: one (channel id, payload table with a row per frame) pair per per-frame topic.
+    """
+
+    def open(self, writer: FrameBatchMcapWriter) -> list[tuple[int, bytes]]: ...
+
+    def frame_bytes(self) -> int:
+        """Rough encoded size of one frame of this stream's messages (sizes the batches)."""
+        ...
+
+    def frame_tables(self, log_time_ns: np.ndarray, frames: slice) -> list[tuple[int, FrameTable]]: ...
+
+
+def write_frame_streams(out: BinaryIO, log_time_ns: np.ndarray, streams: Sequence[FrameStream],
+                        metadata: Mapping[str, Mapping[str, str]], *, max_batch_frames: int = 4096,
+                        zstd_level: int = 1) -> None:
+    """Write ``streams`` (same frames, times ``log_time_ns``) as one MCAP file to ``out``.
+
+    Layout: header, all schemas and channels, metadata records, one chunk with the one-off messages
+    at t = 0, then per batch of frames the messages of every stream interleaved frame by frame
+    (within a frame in stream order), then the summary.
+    """
+    log_time_ns = np.asarray(log_time_ns, dtype=np.int64)
+    writer = FrameBatchMcapWriter(out, zstd_level=zstd_level)
+    try:
+        once = [message for stream in streams for message in stream.open(writer)]
+        for name, record in metadata.items():
+            writer.add_metadata(name, dict(record))
+        if once:
+            writer.add_frames(np.zeros(1, dtype=np.int64),
+                              [(channel, FrameTable(1).constant(data)) for channel, data in once])
+        frame_bytes = max(1, sum(stream.frame_bytes() for stream in streams))
+        batch_frames = int(np.clip(TARGET_BATCH_BYTES // frame_bytes, 16, max(16, max_batch_frames)))
+        for start in range(0, len(log_time_ns), batch_frames):
+            batch = slice(start, min(start + batch_frames, len(log_time_ns)))
+            tables = [table for stream in streams for table in stream.frame_tables(log_time_ns[batch], batch)]
+            writer.add_frames(log_time_ns[batch], tables, first_sequence=start)
+        writer.finish()
+    except BaseException:
+        writer.abort()
+        raise

@@ -8,6 +8,8 @@ floating-base layout.
 
 from __future__ import annotations
 
+from adamorph.errors import InputError
+
 import xml.etree.ElementTree as ET
 from importlib.metadata import PackageNotFoundError, distribution
 from pathlib import Path
@@ -15,7 +17,7 @@ from pathlib import Path
 import mujoco
 
 
-class AssetError(RuntimeError):
+class AssetError(InputError):
     """The asset package or file is missing or does not compile."""
 
 

@@ -6,6 +6,8 @@ Every problem is raised as one ``RobotSpecError`` line that names the file.
 
 from __future__ import annotations
 
+from adamorph.errors import InputError
+
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -18,7 +20,7 @@ SCALE_SEGMENTS = ("legs", "torso", "arms")
 SIDES = ("left", "right")
 
 
-class RobotSpecError(ValueError):
+class RobotSpecError(InputError):
     """A robot file is malformed or does not match its model; the message is one line."""
 
 

@@ -8,6 +8,8 @@ the kinematic tree; the file is validated by loading it before it is returned.
 from __future__ import annotations
 
 import re
+import os
+import tempfile
 from pathlib import Path
 
 from adamorph.robots.assets import compile_model, guess_format
@@ -106,6 +108,11 @@ def write_starter_robot_file(
         name, model, asset, root, body_map, feet, maker, licence, description=f"starter file from {model_path.name}"
     )
     path = out_dir / f"{name}.toml"
-    path.write_text(text)
-    load_robot_file(path)  # raises RobotSpecError if the guess does not load
+    # Validate in a scratch folder under the same name (the loader checks name == file stem),
+    # then rename into place: a guess that does not load never leaves a file behind.
+    with tempfile.TemporaryDirectory(dir=out_dir, prefix=".starter-") as scratch:
+        draft = Path(scratch) / path.name
+        draft.write_text(text)
+        load_robot_file(draft)  # raises RobotSpecError if the guess does not load
+        os.replace(draft, path)
     return path

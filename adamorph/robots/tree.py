@@ -9,6 +9,8 @@ the free root joint plus every hinge/slide joint in MuJoCo joint order.
 
 from __future__ import annotations
 
+from adamorph.errors import InputError
+
 from dataclasses import dataclass
 
 import mujoco
@@ -19,7 +21,7 @@ SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
 FREE = int(mujoco.mjtJoint.mjJNT_FREE)
 
 
-class KinematicsError(ValueError):
+class KinematicsError(InputError):
     """The model has a joint layout the FK does not support."""
 
 

@@ -35,6 +35,7 @@ from adamorph.teacher.targets import TeacherTargets
 @dataclass(frozen=True)
 class TeacherConfig:
     position_weight: float = 1.0  # times each body's weight in the robot file
+    root_position_gain: float = 5.0  # extra weight on the root body (pelvis): keeps the rhythm of the trajectory
     orientation_weight: float = 0.02
     ground_weight: float = 100.0
     contact_height_weight: float = 5.0
@@ -111,6 +112,7 @@ class TeacherSolver:
         lo, hi = robot.joint_ranges[:, 0], robot.joint_ranges[:, 1]
         self.lower, self.upper = lo, hi
         self.w_pos = config.position_weight * robot.position_weights
+        self.w_pos[robot.map_body_ids == tree.root_body] *= config.root_position_gain
         self.w_rot = config.orientation_weight * robot.orientation_weights
         self.foot_ids = np.repeat(robot.foot_body_ids, 2)  # left toe, left heel, right toe, right heel
         self.foot_points = robot.foot_points.reshape(4, 3)

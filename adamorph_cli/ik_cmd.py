@@ -1,0 +1,96 @@
+"""``adamorph ik``: the optimisation teacher, for one clip and many robots."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from adamorph.errors import InputError
+
+METRIC_COLUMNS = (
+    ("keypoint_error_mm", "kp err mm", "{:.1f}"), ("root_speed_pcc", "root PCC", "{:.3f}"),
+    ("activity_pcc", "activity PCC", "{:.3f}"), ("limit_violations", "limit viol.", "{:d}"),
+    ("foot_skate_mps", "skate m/s", "{:.3f}"), ("penetration_mm", "penetr. mm", "{:.1f}"),
+    ("jerk_p95_radps3", "jerk p95", "{:.0f}"), ("self_collision_frames", "self-coll. fr", "{:d}"),
+    ("robot_frames_per_s", "frames/s", "{:.0f}"),
+)
+
+
+def print_metrics(console: Console, table: dict[str, dict[str, float]], title: str) -> None:
+    grid = Table("robot", *(label for _, label, _ in METRIC_COLUMNS), title=title, title_justify="left")
+    for name, row in table.items():
+        cells = []
+        for key, _, fmt in METRIC_COLUMNS:
+            value = row.get(key)
+            cells.append("-" if value is None else fmt.format(int(value) if "d" in fmt else value))
+        grid.add_row(name, *cells)
+    console.print(grid)
+
+
+@click.command()
+@click.argument("source", type=click.Path(path_type=Path, dir_okay=False))
+@click.option("--robots", "robot_names", multiple=True, default=("all",), show_default=True,
+              help="Robot names (repeat or comma-separate) or 'all'. See `adamorph robots`.")
+@click.option("-o", "--output", type=click.Path(path_type=Path, dir_okay=False),
+              help="MCAP with the human and every robot (Foxglove/Rerun open it directly).")
+@click.option("--h5", "h5_path", type=click.Path(path_type=Path, dir_okay=False),
+              help="HDF5 with robots/<name>/root_pos, root_quat_wxyz, dof_pos (+ joint names, ranges).")
+@click.option("--fps", default=30.0, show_default=True, help="Frame rate when SOURCE is BVH/npz.")
+@click.option("--workers", type=int, default=None, help="Processes (default: one per CPU core).")
+def ik(source: Path, robot_names: tuple[str, ...], output: Path | None, h5_path: Path | None, fps: float,
+       workers: int | None) -> None:
+    """Retarget a clip onto robots with the optimisation teacher (whole-clip Levenberg-Marquardt).
+
+    SOURCE is an MCAP from `adamorph convert`, or a BVH / AMASS npz file (converted on the fly).
+    Prints per-robot quality metrics; writes MCAP (-o) and/or HDF5 (--h5).
+
+    \b
+    Examples:
+      adamorph ik out/bandai_walk_normal.mcap --robots all -o out/walk_robots.mcap --h5 out/walk.h5
+      adamorph ik examples/data/bandai_run_normal.bvh --robots unitree_g1,booster_t1 --h5 run.h5
+    """
+    from adamorph.io.atomic import refuse_overwriting_inputs  # noqa: PLC0415 - heavy imports after --help
+    from adamorph.io.hdf5 import write_robot_h5  # noqa: PLC0415
+    from adamorph.label import load_human, metrics_table, output_attributes  # noqa: PLC0415
+    from adamorph.motion.load import LoadOptions  # noqa: PLC0415
+    from adamorph.teacher.batch import resolve_robot_names, run_teacher  # noqa: PLC0415
+
+    if output is None and h5_path is None:
+        raise InputError("ik: give -o OUT.mcap and/or --h5 OUT.h5 (nothing would be written)")
+    for target in filter(None, (output, h5_path)):
+        refuse_overwriting_inputs(target, [source])
+        if not target.parent.exists():
+            raise InputError(f"{target}: output directory {target.parent} does not exist")
+    if output is not None and output.suffix.lower() != ".mcap":
+        raise InputError(f"{output}: -o must end in .mcap")
+    if not source.is_file():
+        raise InputError(f"{source}: no such file")
+    names = resolve_robot_names(robot_names)
+    clip = load_human(source, LoadOptions(fps=fps))
+    console = Console(stderr=True)
+    with Progress(TextColumn("teacher"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  TextColumn("{task.fields[name]}"), console=console, transient=True) as bar:
+        task = bar.add_task("ik", total=len(names), name="")
+        results = run_teacher(clip, names, workers=workers,
+                              progress=lambda n: bar.update(task, advance=1, name=n))
+    table = metrics_table(clip, results)
+    trajectories = [r.trajectory for r in results.values()]
+    attrs = output_attributes(source, table)
+    if h5_path is not None:
+        write_robot_h5(h5_path, trajectories, human=clip, attrs=attrs)
+        click.echo(f"wrote {h5_path}")
+    if output is not None:
+        from adamorph.io.mcap_robots import write_retarget_mcap  # noqa: PLC0415
+        from adamorph.motion.features import compute_features  # noqa: PLC0415
+        from adamorph.robots.registry import get_robot  # noqa: PLC0415
+
+        features = compute_features(clip.root_position, clip.root_rotation, clip.local_rotations, clip.fps)
+        _, joints = clip.global_joints()
+        write_retarget_mcap(output, clip, features, joints, trajectories, {n: get_robot(n) for n in names},
+                            {**attrs, "fps": f"{clip.fps:g}", "body_model": clip.body_model})
+        click.echo(f"wrote {output}")
+    print_metrics(Console(), table, f"{clip.name}: {clip.num_frames} frames at {clip.fps:g} fps")

@@ -1,0 +1,75 @@
+"""``adamorph robots``: list the registry, add a robot from a user's MJCF/URDF."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+from rich.console import Console
+from rich.table import Table
+
+
+@click.group(invoke_without_command=True)
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@click.pass_context
+def robots(ctx: click.Context, as_json: bool) -> None:
+    """List registered robots: name, DoF, height, mass, source package, licence.
+
+    \b
+    Examples:
+      adamorph robots
+      adamorph robots --json
+      adamorph robots add my_robot.urdf --name my_robot
+    """
+    if ctx.invoked_subcommand is not None:
+        return
+    from adamorph.robots.registry import get_robot, load_registry  # noqa: PLC0415
+
+    rows = []
+    for name in sorted(load_registry()):
+        robot = get_robot(name)
+        rows.append({"name": name, "dof": robot.dof, "height_m": round(robot.height, 3),
+                     "mass_kg": round(robot.mass, 1), "maker": robot.spec.maker,
+                     "source": robot.spec.asset.package or robot.spec.asset.path, "licence": robot.spec.licence})
+    if as_json:
+        click.echo(json.dumps(rows, indent=2))
+        return
+    table = Table("robot", "DoF", "height m", "mass kg", "maker", "source", "licence")
+    for row in rows:
+        table.add_row(row["name"], str(row["dof"]), f"{row['height_m']:.2f}", f"{row['mass_kg']:.1f}",
+                      row["maker"], row["source"], row["licence"])
+    Console().print(table)
+
+
+@robots.command("add")
+@click.argument("model_file", type=click.Path(path_type=Path, dir_okay=False))
+@click.option("--name", required=True, help="Robot name (file stem of robots/<name>.toml).")
+@click.option("--out-dir", type=click.Path(path_type=Path, file_okay=False),
+              help="Where to write the starter file (default: the registry folder).")
+@click.option("--maker", default="unknown", show_default=True)
+@click.option("--licence", default="unknown", show_default=True)
+@click.option("--force", is_flag=True, help="Overwrite an existing robot file of that name.")
+def add(model_file: Path, name: str, out_dir: Path | None, maker: str, licence: str, force: bool) -> None:
+    """Write and validate a starter robot file from your own MJCF or URDF.
+
+    The body map is guessed from body names (pelvis/torso, hip/knee/ankle, shoulder/elbow/wrist,
+    left/right); review weights, scales and rest offsets in the written file.
+
+    \b
+    Example:
+      adamorph robots add ~/models/my_humanoid.urdf --name my_humanoid --maker ACME
+    """
+    from adamorph.errors import InputError  # noqa: PLC0415
+    from adamorph.robots.registry import default_robots_dir  # noqa: PLC0415
+    from adamorph.robots.starter import write_starter_robot_file  # noqa: PLC0415
+
+    if not model_file.is_file():
+        raise InputError(f"{model_file}: no such file")
+    if not name.replace("_", "").isalnum():
+        raise InputError(f"--name: {name!r} must be letters, digits and underscores")
+    target_dir = out_dir or default_robots_dir()
+    if (target_dir / f"{name}.toml").exists() and not force:
+        raise InputError(f"{target_dir / (name + '.toml')}: robot file exists (use --force to overwrite)")
+    path = write_starter_robot_file(model_file, name, target_dir, maker=maker, licence=licence)
+    click.echo(f"wrote {path} (validated); edit its [map.*] weights and offsets, then `adamorph ik ... --robots {name}`")
