@@ -9,6 +9,9 @@ Topics (schemas in ``schemas/``, see its README):
 
 Log time of frame i is round(i / fps * 1e9) ns (the clip starts at 0); publish time is the same.
 A metadata record named "adamorph" carries the caller's provenance plus ``schema_version``.
+
+The topics are written as a ``HumanStream`` (an ``mcap_writer.FrameStream``), so other writers add
+their own frame-aligned topics to the same file: ``mcap_robots`` adds the retargeted robots.
 """
 
 from __future__ import annotations
@@ -234,8 +237,8 @@ def stack_rows(rows: list[Any], num_rows: int, count: int, path: str | os.PathLi
         return np.zeros((0, count))
     try:
         array = np.asarray(rows, dtype=np.float64)
-    except ValueError:  # ragged: messages disagree in length
-        array = np.zeros((0, 0))
+    except ValueError:  # ragged
+        raise MCAPFormatError(f"{path}: field {field} differs in length between frames") from None
     if array.ndim != 2 or array.shape[1] != count:
         raise MCAPFormatError(f"{path}: field {field} has {array.shape[1:]} values per frame, expected {count}")
     return array
@@ -393,5 +396,9 @@ def summarize_mcap(path: str | os.PathLike) -> dict[str, Any]:
         "subject": subject,
         "clip_name": clip_name,
         "chunk_count": len(summary.chunk_indexes) if summary is not None else None,
+        # Robots with a /robots/<name>/state channel (retargeting output, see mcap_robots).
+        "robots": [t["topic"].split("/")[2] for t in topics
+                   if t["topic"].startswith("/robots/") and t["topic"].count("/") == 3
+                   and t["topic"].endswith("/state")],
         "metadata": metadata,
     }

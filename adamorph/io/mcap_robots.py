@@ -16,6 +16,7 @@ human's ``/tf`` joint frames) apart.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 from dataclasses import dataclass, field
@@ -37,6 +38,7 @@ from adamorph.motion.features import CanonicalFeatures
 from adamorph.robots.kinematics import forward_kinematics_full
 from adamorph.robots.robot import Robot
 from adamorph.robots.trajectory import RobotTrajectory
+from adamorph.robots.tree import KinematicTree
 
 ROBOT_SCHEMAS = {"info": "adamorph.v1.RobotInfo", "state": "adamorph.v1.RobotState",
                  "tf": "foxglove.FrameTransforms"}
@@ -62,28 +64,42 @@ def robot_frame_names(robot: Robot, name: str | None = None) -> tuple[str, ...]:
                            for b, body in enumerate(robot.tree.body_names) if b > 0))
 
 
+def _local_tree(tree: KinematicTree) -> KinematicTree:
+    """``tree`` with every body hung directly off the world: its FK gives each body's local pose.
+
+    Only ``parent`` differs (FK reads nothing else of the topology); cheap, the arrays are shared.
+    """
+    flat = np.zeros_like(tree.parent)
+    flat[0] = -1
+    return dataclasses.replace(tree, parent=flat)
+
+
 def robot_link_transforms(robot: Robot, root_pos: np.ndarray, root_quat_wxyz: np.ndarray,
                           dof_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each body's pose in its parent body's frame, (T, nbody - 1, 3) and xyzw (T, nbody - 1, 4).
 
-    Row b - 1 is body b (bodies 1..nbody-1 in MuJoCo order; a child of the world, the floating root
-    included, is relative to the world). Computed from world poses of the batched FK, so that
-    ``x_child = R_parent t + x_parent`` and ``R_child = R_parent R(q)`` hold to round-off; the root
+    Row b - 1 is body b (MuJoCo order; a child of the world, the floating root included, is
+    relative to the world). This is the project's batched FK run on the tree with every body hung
+    off the world, so a body's transform is its offset and own joints only (exactly constant for
+    a fixed body): chaining them is ``forward_kinematics_full`` again, to round-off. The root
     keeps the trajectory's own position and quaternion exactly.
     """
     tree = robot.tree
-    fk = forward_kinematics_full(tree, root_pos, root_quat_wxyz, dof_pos)
-    children = np.arange(1, tree.nbody)
-    parents = tree.parent[children]
-    parent_rot = fk.body_rot[:, parents]  # world body: identity at the origin
-    delta = fk.body_pos[:, children] - fk.body_pos[:, parents]
-    translation = np.einsum("tbji,tbj->tbi", parent_rot, delta)
-    rotation = np.einsum("tbji,tbjk->tbik", parent_rot, fk.body_rot[:, children])
-    quat_xyzw = geo.matrix_to_quat_xyzw(rotation)
+    local = forward_kinematics_full(_local_tree(tree), root_pos, root_quat_wxyz, dof_pos)
+    translation = local.body_pos[:, 1:]
+    quat_xyzw = geo.matrix_to_quat_xyzw(local.body_rot[:, 1:])
     root = tree.root_body - 1
     translation[:, root] = root_pos
     quat_xyzw[:, root] = geo.quat_wxyz_to_xyzw(np.asarray(root_quat_wxyz, dtype=np.float64))
     return translation, quat_xyzw
+
+
+def _constant_as_broadcast(values: np.ndarray) -> np.ndarray:
+    """A (T, K) column block that is the same in every row as a stride-0 view (encoded once)."""
+    if values.shape[0] > 1 and np.array_equal(values.view(np.uint64), np.broadcast_to(
+            values[:1].view(np.uint64), values.shape)):
+        return np.broadcast_to(values[:1], values.shape)
+    return values
 
 
 def _check_trajectory(traj: RobotTrajectory, robots: dict[str, Robot], clip: HumanClip) -> Robot:
@@ -91,12 +107,14 @@ def _check_trajectory(traj: RobotTrajectory, robots: dict[str, Robot], clip: Hum
     if not ROBOT_NAME.fullmatch(name or ""):
         raise ValueError(f"robot name {name!r} cannot be a topic segment (letters, digits, _ . - only)")
     if name not in robots:
-        raise ValueError(f"trajectory for robot {name!r} but no such robot given ({', '.join(robots) or 'none'})")
+        given = ", ".join(robots) or "none"
+        raise ValueError(f"trajectory for robot {name!r} but no such robot given ({given})")
     robot = robots[name]
     frames, dof = clip.num_frames, len(traj.joint_names)
     if tuple(traj.joint_names) != tuple(robot.joint_names):
         raise ValueError(f"{name}: trajectory joint_names differ from the robot model's")
-    expected = {"root_pos": (traj.root_pos, (frames, 3)), "root_quat_wxyz": (traj.root_quat_wxyz, (frames, 4)),
+    expected = {"root_pos": (traj.root_pos, (frames, 3)),
+                "root_quat_wxyz": (traj.root_quat_wxyz, (frames, 4)),
                 "dof_pos": (traj.dof_pos, (frames, dof)), "joint_range": (traj.joint_range, (dof, 2))}
     for label, (array, shape) in expected.items():
         if np.shape(array) != shape:
@@ -125,7 +143,8 @@ class RobotStream:
         self.root_quat_xyzw = geo.quat_wxyz_to_xyzw(self.root_quat_wxyz)
         self.dof_pos = np.asarray(traj.dof_pos, dtype=np.float64)
         errors = np.asarray(traj.keypoint_error_m, dtype=np.float64)
-        self.residual = errors if errors.size or not self.root_pos.shape[0] else np.full(self.root_pos.shape[0], np.nan)
+        frames = self.root_pos.shape[0]
+        self.residual = errors if errors.size or not frames else np.full(frames, np.nan)  # NaN: not measured
         frame_names = robot_frame_names(robot, self.name)
         self.links = [(frame_names[p], frame_names[b]) for b, p in enumerate(robot.tree.parent) if b > 0]
         self._channels: dict[str, int] = {}
@@ -156,7 +175,8 @@ class RobotStream:
         translation, rotation = robot_link_transforms(self.robot, self.root_pos[frames],
                                                       self.root_quat_wxyz[frames], self.dof_pos[frames])
         tf = encoders.transforms_table(log_time_ns, [
-            (parent, child, translation[:, k], rotation[:, k]) for k, (parent, child) in enumerate(self.links)])
+            (parent, child, _constant_as_broadcast(translation[:, k]), _constant_as_broadcast(rotation[:, k]))
+            for k, (parent, child) in enumerate(self.links)])
         return [(self._channels["state"], state), (self._channels["tf"], tf)]
 
 
@@ -185,7 +205,8 @@ def write_retarget_mcap(path: str | os.PathLike, clip: HumanClip, features: Cano
 def robot_channels(path: str | os.PathLike, summary: Any) -> list[str]:
     """Robot names with channels in the file (channel order), after checking their schemas."""
     kinds: dict[str, dict[str, Any]] = {}
-    for topic, (channel, schema) in sorted(channels_by_topic(summary).items(), key=lambda item: item[1][0].id):
+    by_id = sorted(channels_by_topic(summary).items(), key=lambda item: item[1][0].id)
+    for topic, (channel, schema) in by_id:
         match = _ROBOT_TOPIC.fullmatch(topic)
         if match is None:
             continue

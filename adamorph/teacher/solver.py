@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import LinAlgError, solveh_banded
+from threadpoolctl import threadpool_limits
 
 from adamorph import geometry as geo
 from adamorph.robots.kinematics import jacobians
@@ -39,36 +40,46 @@ class TeacherConfig:
     orientation_weight: float = 0.02
     ground_weight: float = 100.0
     contact_height_weight: float = 5.0
-    contact_slide_weight: float = 20.0
+    contact_slide_weight: float = 200.0  # 1 mm/frame of planted-foot slip costs like 1.4 cm of tracking error
     velocity_weight: float = 1e-3
     acceleration_weight: float = 0.2  # joint positions (rad / frame^2)
     root_acceleration_weight: float = 50.0  # root position (m / frame^2); keeps contact switches smooth
     root_rotation_acceleration_weight: float = 5.0
     posture_weight: float = 1e-4
-    iterations: int = 8
+    iterations: int = 6
     tolerance: float = 2e-3  # stop when the cost drops by less than this fraction
     initial_damping: float = 1e-3
 
 
 class _Banded:
-    """Upper banded storage of the (T n x T n) normal matrix, half-band u = 2 n."""
+    """Upper banded storage of the (T n x T n) normal matrix, half-band u = 2 n.
+
+    LAPACK keeps A[i, j] (i <= j) at ab[u + i - j, j]. A dense n x n block that couples frame
+    t - k (rows) with frame t (columns) therefore lands on a *skewed* slice of ab; a strided view
+    exposes that slice as an ordinary (T, n, n) array, so whole blocks are added with one numpy
+    operation instead of index arrays (measured 10x faster than fancy indexing here). Scratch
+    rows below the band catch the lower triangle of the diagonal blocks and are never solved.
+    """
 
     def __init__(self, frames: int, n: int):
         self.frames, self.n, self.u = frames, n, 2 * n
-        self.ab = np.zeros((self.u + 1, frames * n))
-        self.iu, self.ju = np.triu_indices(n)
-        self.ci, self.cj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-        self.cols = np.arange(frames)[:, None] * n
+        self.storage = np.zeros((3 * n, frames * n))  # rows > u: scratch for the lower triangles
+        self.ab = self.storage[: self.u + 1]
 
-    def add_diagonal_blocks(self, blocks: np.ndarray) -> None:  # (T, n, n)
-        self.ab[self.u + self.iu - self.ju, self.cols + self.ju] += blocks[:, self.iu, self.ju]
+    def _skewed(self, first_row: int) -> np.ndarray:
+        """View V[t, i, j] = storage[first_row + i - j, t n + j]."""
+        row_stride, col_stride = self.storage.strides
+        base = self.storage[first_row:]
+        return np.lib.stride_tricks.as_strided(
+            base, shape=(self.frames, self.n, self.n),
+            strides=(self.n * col_stride, row_stride, col_stride - row_stride), writeable=True)
+
+    def add_diagonal_blocks(self, blocks: np.ndarray) -> None:  # (T, n, n), symmetric
+        self._skewed(self.u)[:] += blocks
 
     def add_next_blocks(self, pairs: np.ndarray, blocks: np.ndarray) -> None:
         """blocks[k] couples rows of frame pairs[k] with columns of frame pairs[k] + 1."""
-        rows = (self.u - self.n - self.cj + self.ci).ravel()
-        cols = self.cols[pairs + 1] + self.cj.ravel()[None]
-        flat = rows[None, :] * self.ab.shape[1] + cols  # distinct entries: plain fancy-index add
-        self.ab.ravel()[flat.ravel()] += blocks.reshape(-1)
+        self._skewed(self.u - self.n)[pairs + 1] += blocks
 
     def add_band(self, offset_frames: int, values: np.ndarray) -> None:
         """Per-component diagonal of the block offset_frames apart; values (T - offset, n)."""
@@ -116,6 +127,8 @@ class TeacherSolver:
         self.w_rot = config.orientation_weight * robot.orientation_weights
         self.foot_ids = np.repeat(robot.foot_body_ids, 2)  # left toe, left heel, right toe, right heel
         self.foot_points = robot.foot_points.reshape(4, 3)
+        self.jacobian_ids = np.concatenate([robot.map_body_ids, self.foot_ids])
+        self.jacobian_points = np.concatenate([np.zeros((len(robot.map_body_ids), 3)), self.foot_points])
         n = self.n
         accel = np.full(n, config.acceleration_weight)
         accel[0:3], accel[3:6] = config.root_acceleration_weight, config.root_rotation_acceleration_weight
@@ -162,8 +175,10 @@ class TeacherSolver:
                 + float((self.w_smooth[0] * first**2).sum() + (self.w_smooth[1] * second**2).sum()))
         if not build:
             return cost, None, None
-        jp, jr = jacobians(robot.tree, fk, robot.map_body_ids)  # (T, M, 3, n)
-        jf, _ = jacobians(robot.tree, fk, self.foot_ids, self.foot_points)  # (T, 4, 3, n)
+        # One Jacobian call for the mapped bodies (origins) and the four foot contact points.
+        jp_all, jr_all = jacobians(robot.tree, fk, self.jacobian_ids, self.jacobian_points)
+        num_mapped = len(robot.map_body_ids)
+        jp, jr, jf = jp_all[:, :num_mapped], jr_all[:, :num_mapped], jp_all[:, num_mapped:]
         # Per-frame residual rows stacked into one (T, R, n) Jacobian so J^T W J is one batched
         # matmul (BLAS) rather than several einsums (measured 6x faster here).
         jz = jf[:, :, 2, :]  # (T, 4, n)
@@ -206,6 +221,13 @@ class TeacherSolver:
         return p_new, rot_new, q_new
 
     def solve(self, targets: TeacherTargets) -> RobotTrajectory:
+        # One BLAS thread: these per-frame matrices are small, and OpenBLAS threads only spin
+        # (measured 0.60 s CPU with 1 thread vs 1.15 s with 2, same wall time); the parallelism
+        # is across robots, one process each (teacher.batch).
+        with threadpool_limits(1):
+            return self._solve(targets)
+
+    def _solve(self, targets: TeacherTargets) -> RobotTrajectory:
         cfg = self.config
         p, rot, q = self._initial_state(targets)
         q = np.clip(q, self.lower, self.upper)

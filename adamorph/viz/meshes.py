@@ -27,6 +27,8 @@ MESH = int(mujoco.mjtGeom.mjGEOM_MESH)
 
 VISIBLE_GROUPS = 3  # MuJoCo's viewer shows geom groups 0, 1, 2 by default
 MIN_VISUAL_ALPHA = 0.5  # translucent geoms (alpha 0.2-0.4 in several files) are collision previews
+SIMPLIFY_CELL_M = 0.004  # vertex-clustering cell for dense CAD meshes (0 keeps every vertex)
+SIMPLIFY_ABOVE = 3000  # parts with fewer vertices are kept as they are
 HUMAN_RGB = (214, 178, 140)  # a light wood tone
 
 
@@ -54,13 +56,42 @@ def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return normals.astype(np.float32)
 
 
-def merge(meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> TriMesh | None:
+def cluster_vertices(vertices: np.ndarray, triangles: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """Simplify by vertex clustering: vertices in one ``cell``-sized voxel become their mean.
+
+    Degenerate and repeated triangles are dropped. Several shipped meshes are CAD exports with
+    ~100k vertices per link; at a few millimetres this keeps their silhouette and cuts them 5-20x.
+    """
+    cells = np.floor(vertices / cell).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    keys = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]  # one int64 per voxel
+    _, cluster, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    merged = np.zeros((len(counts), 3))
+    np.add.at(merged, cluster, vertices)
+    merged /= counts[:, None]
+    tris = cluster[triangles]
+    keep = (tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 0] != tris[:, 2])
+    tris = tris[keep]
+    ordered = np.sort(tris, axis=1)
+    n = np.int64(len(merged))
+    _, first = np.unique((ordered[:, 0] * n + ordered[:, 1]) * n + ordered[:, 2], return_index=True)
+    tris = tris[np.sort(first)]
+    used = np.zeros(len(merged), dtype=bool)
+    used[tris.ravel()] = True
+    remap = np.cumsum(used) - 1
+    return merged[used], remap[tris]
+
+
+def merge(meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray]], simplify_cell: float = 0.0) -> TriMesh | None:
     """Concatenate (vertices, triangles, rgba) parts into one mesh (normals per part, not smoothed across)."""
     if not meshes:
         return None
     verts, tris, normals, colors = [], [], [], []
     offset = 0
     for vertices, triangles, rgba in meshes:
+        if simplify_cell > 0 and len(vertices) > SIMPLIFY_ABOVE:
+            vertices, triangles = cluster_vertices(vertices, triangles, simplify_cell)
         verts.append(vertices.astype(np.float32))
         tris.append(triangles.astype(np.int64) + offset)
         normals.append(vertex_normals(vertices, triangles))
@@ -172,7 +203,9 @@ def visual_geoms(model: mujoco.MjModel) -> np.ndarray:
     """Ids of the geoms to draw (see module docstring), as a boolean mask over geoms."""
     group_ok = model.geom_group < VISIBLE_GROUPS
     drawable = group_ok & (model.geom_type != PLANE) & (model.geom_bodyid > 0)
-    alpha = np.where(model.geom_matid >= 0, model.mat_rgba[np.maximum(model.geom_matid, 0), 3], model.geom_rgba[:, 3])
+    alpha = model.geom_rgba[:, 3].copy()
+    has_mat = model.geom_matid >= 0
+    alpha[has_mat] = model.mat_rgba[model.geom_matid[has_mat], 3]
     visual_only = (model.geom_contype == 0) & (model.geom_conaffinity == 0)
     chosen = drawable & visual_only & (alpha >= MIN_VISUAL_ALPHA)
     if not chosen.any():
@@ -180,7 +213,7 @@ def visual_geoms(model: mujoco.MjModel) -> np.ndarray:
     return chosen
 
 
-def robot_body_meshes(model: mujoco.MjModel) -> dict[int, TriMesh]:
+def robot_body_meshes(model: mujoco.MjModel, simplify_cell: float = SIMPLIFY_CELL_M) -> dict[int, TriMesh]:
     """Body id -> merged visual mesh of its geoms, in the body frame (bodies with nothing to draw left out)."""
     parts: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
     mask = visual_geoms(model)
@@ -192,7 +225,7 @@ def robot_body_meshes(model: mujoco.MjModel) -> dict[int, TriMesh]:
         vertices, triangles = local
         in_body = vertices @ geom_rot[geom].T + model.geom_pos[geom]
         parts.setdefault(int(model.geom_bodyid[geom]), []).append((in_body, triangles, geom_rgba(model, int(geom))))
-    return {body: merge(items) for body, items in parts.items()}
+    return {body: merge(items, simplify_cell) for body, items in parts.items()}
 
 
 # -- the human mannequin ------------------------------------------------------------------------------

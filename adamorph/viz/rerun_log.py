@@ -1,0 +1,251 @@
+"""Log a scene (human + robots + curves + metrics) to a Rerun recording, column by column.
+
+Entity layout (all geometry static; per frame only transforms, skeleton points and scalars):
+
+    /world                           view coordinates (Z up)
+    /world/human                     static offset (grid cell 0)
+    /world/human/joints              Points3D, 22 per frame
+    /world/human/bones               LineStrips3D, one segment per bone per frame
+    /world/human/body/<joint>        static Mesh3D (mannequin link) + Transform3D per frame
+    /world/robots/<robot>            static offset (its grid cell; zero when overlaid)
+    /world/robots/<robot>/<body>     static Mesh3D (visual geoms) + Transform3D per frame
+    /plots/root_speed/{human,<robot>}     m/s
+    /plots/activity/{human,<robot>}       rad/s (human: mean joint angular speed; robot: mean |dq/dt|)
+    /plots/limit_margin/<robot>           rad (or m): per frame, the smallest distance of any limited
+                                           joint to its nearest limit; negative = outside the range
+    /metrics                         TextDocument (markdown table), when the file has metrics
+    /info                            TextLog at frame 0: subject and clip
+
+Timelines: ``frame`` (sequence) and ``time`` (duration, seconds).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from adamorph import geometry as geo
+from adamorph import metrics as mt
+from adamorph.robots.registry import get_robot
+from adamorph.robots.robot import Robot
+from adamorph.robots.trajectory import RobotTrajectory
+from adamorph.viz import meshes
+from adamorph.viz.scene import Scene, ViewInputError
+
+LAYOUTS = ("grid", "overlay")
+GRID_SPACING_M = 1.4
+PALETTE = [  # distinguishable series colours (Tableau-like)
+    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+    (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207), (174, 199, 232), (255, 187, 120),
+]  # fmt: skip
+HUMAN_COLOR = (240, 240, 240)
+APP_ID = "adamorph"
+
+
+@dataclass
+class LogStats:
+    frames: int = 0
+    robots: list[str] = field(default_factory=list)
+    entities: list[str] = field(default_factory=list)  # every entity given per-frame data
+    static_vertices: int = 0
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+def entity_part(name: str) -> str:
+    """A body/robot name as one entity-path part (Rerun reserves '/', spaces and some punctuation)."""
+    return re.sub(r"[^A-Za-z0-9_\-]", "_", name) or "_"
+
+
+def grid_offsets(count: int, spacing: float = GRID_SPACING_M) -> np.ndarray:
+    """(count, 3) cell centres of a near-square grid in the ground plane, row-major along -y then +x."""
+    cols = max(1, math.ceil(math.sqrt(count)))
+    index = np.arange(count)
+    return np.stack([(index // cols) * spacing, -(index % cols) * spacing, np.zeros(count)], axis=-1)
+
+
+def _times(frames: np.ndarray, fps: float) -> list[rr.TimeColumn]:
+    return [rr.TimeColumn("frame", sequence=frames), rr.TimeColumn("time", duration=frames / fps)]
+
+
+def _log_mesh(rec: rr.RecordingStream, path: str, mesh: meshes.TriMesh) -> None:
+    colors = mesh.colors
+    kwargs = {}
+    if (colors == colors[0]).all():  # one colour: send it once, not per vertex
+        kwargs["albedo_factor"] = colors[0]
+    else:
+        kwargs["vertex_colors"] = colors
+    rec.log(path, rr.Mesh3D(vertex_positions=mesh.vertices, triangle_indices=mesh.triangles,
+                            vertex_normals=mesh.normals, **kwargs), static=True)
+
+
+def _send_transforms(rec: rr.RecordingStream, path: str, times: list[rr.TimeColumn], translation: np.ndarray,
+                     quat_xyzw: np.ndarray) -> None:
+    rec.send_columns(path, indexes=times,
+                     columns=rr.Transform3D.columns(translation=translation.astype(np.float32),
+                                                    quaternion=quat_xyzw.astype(np.float32)))
+
+
+def limit_margin(traj: RobotTrajectory) -> np.ndarray | None:
+    """(T,) smallest distance of any limited joint to its nearest limit (negative: violated); None if none limited."""
+    lo, hi = traj.joint_range[:, 0], traj.joint_range[:, 1]
+    limited = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+    if not limited.any():
+        return None
+    q = traj.dof_pos[:, limited]
+    return np.minimum(q - lo[limited], hi[limited] - q).min(axis=1)
+
+
+def _dof_in_robot_order(robot: Robot, traj: RobotTrajectory) -> np.ndarray:
+    if tuple(traj.joint_names) == tuple(robot.joint_names):
+        return traj.dof_pos
+    missing = [j for j in robot.joint_names if j not in traj.joint_names]
+    if missing:
+        raise ViewInputError(f"trajectory of {robot.name} lacks joints {', '.join(missing[:5])} of the robot file")
+    index = [traj.joint_names.index(j) for j in robot.joint_names]
+    return traj.dof_pos[:, index]
+
+
+def metrics_markdown(metrics: dict[str, dict], robots: list[str]) -> str:
+    keys: list[str] = []
+    for name in robots:
+        for key in metrics.get(name, {}):
+            if key not in keys:
+                keys.append(key)
+    if not keys:
+        return ""
+
+    def fmt(value: object) -> str:
+        if isinstance(value, float):
+            return "nan" if math.isnan(value) else f"{value:.3g}"
+        return str(value)
+
+    lines = ["| robot | " + " | ".join(keys) + " |", "|---" * (len(keys) + 1) + "|"]
+    for name in robots:
+        row = metrics.get(name, {})
+        lines.append(f"| {name} | " + " | ".join(fmt(row.get(k, "")) for k in keys) + " |")
+    return "\n".join(lines)
+
+
+def blueprint(scene: Scene, robots: list[str], has_metrics: bool) -> rrb.Blueprint:
+    title = " / ".join(x for x in (scene.subject, scene.name) if x) or scene.source.name
+    side = [
+        rrb.TimeSeriesView(name="root speed (m/s)", origin="/plots/root_speed"),
+        rrb.TimeSeriesView(name="activity (rad/s)", origin="/plots/activity"),
+    ]
+    if robots:
+        side.append(rrb.TimeSeriesView(name="joint-limit margin", origin="/plots/limit_margin"))
+    if has_metrics:
+        side.append(rrb.TextDocumentView(name="metrics", origin="/metrics"))
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(name=title, origin="/world", line_grid=rrb.LineGrid3D(visible=True)),
+            rrb.Vertical(*side),
+            column_shares=[3, 2],
+        ),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed"),
+        auto_views=False,
+    )
+
+
+def log_scene(rec: rr.RecordingStream, scene: Scene, robots: list[str], layout: str = "grid",
+              human_surface: bool = True) -> LogStats:
+    """Log everything; returns what was logged and where the time went."""
+    if layout not in LAYOUTS:
+        raise ViewInputError(f"--layout: expected one of {', '.join(LAYOUTS)}, got {layout!r}")
+    stats = LogStats(frames=scene.num_frames, robots=list(robots))
+    clock = time.perf_counter()
+    frames = np.arange(scene.num_frames)
+    times = _times(frames, scene.fps)
+    has_human = scene.joint_positions is not None
+    cells = grid_offsets(int(has_human) + len(robots)) if layout == "grid" else np.zeros((1 + len(robots), 3))
+    rec.send_recording_name(" / ".join(x for x in (scene.subject, scene.name) if x) or scene.source.stem)
+    rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    label = ", ".join(x for x in (f"subject: {scene.subject}" if scene.subject else "", f"clip: {scene.name}") if x)
+    rec.set_time("frame", sequence=0)
+    rec.set_time("time", duration=0.0)
+    rec.log("/info", rr.TextLog(f"{label} ({scene.num_frames} frames at {scene.fps:g} fps, {scene.source.name})"))
+    rec.reset_time()
+
+    # -- human ------------------------------------------------------------------------------------
+    if has_human:
+        joints = scene.joint_positions
+        rec.log("/world/human", rr.Transform3D(translation=cells[0]), static=True)
+        num_joints = joints.shape[1]
+        rec.log("/world/human/joints", rr.Points3D.from_fields(radii=0.025, colors=HUMAN_COLOR), static=True)
+        rec.send_columns("/world/human/joints", indexes=times,
+                         columns=rr.Points3D.columns(positions=joints.reshape(-1, 3).astype(np.float32))
+                         .partition([num_joints] * scene.num_frames))
+        bones = [(j, p) for j, p in enumerate(scene.parents) if p >= 0]
+        child, parent = np.array([b[0] for b in bones]), np.array([b[1] for b in bones])
+        segments = np.stack([joints[:, parent], joints[:, child]], axis=2).reshape(-1, 2, 3).astype(np.float32)
+        rec.log("/world/human/bones", rr.LineStrips3D.from_fields(radii=0.012, colors=HUMAN_COLOR), static=True)
+        rec.send_columns("/world/human/bones", indexes=times,
+                         columns=rr.LineStrips3D.columns(strips=segments).partition([len(bones)] * scene.num_frames))
+        stats.entities += ["/world/human/joints", "/world/human/bones"]
+        if human_surface and scene.joint_rotations is not None:
+            betas = scene.clip.betas if scene.clip is not None else np.zeros(10)
+            links = meshes.human_link_meshes(betas, num_joints)
+            if links:
+                quat_xyzw = geo.matrix_to_quat_xyzw(scene.joint_rotations)
+                for joint, mesh in links.items():
+                    path = f"/world/human/body/{entity_part(scene.joint_names[joint])}"
+                    _log_mesh(rec, path, mesh)
+                    _send_transforms(rec, path, times, joints[:, joint], quat_xyzw[:, joint])
+                    stats.entities.append(path)
+                    stats.static_vertices += mesh.num_vertices
+        human_speed = mt.speed(joints[:, 0], scene.fps)
+        _log_series(rec, "/plots/root_speed/human", frames[1:], scene.fps, human_speed, "human", HUMAN_COLOR)
+        if scene.clip is not None:
+            activity = mt.human_activity(scene.clip.local_rotations, scene.fps)
+            _log_series(rec, "/plots/activity/human", frames[1:], scene.fps, activity, "human", HUMAN_COLOR)
+    stats.seconds["human"] = time.perf_counter() - clock
+
+    # -- robots -----------------------------------------------------------------------------------
+    for k, name in enumerate(robots):
+        start = time.perf_counter()
+        traj = scene.trajectories[name]
+        robot = get_robot(name)
+        color = PALETTE[k % len(PALETTE)]
+        base = f"/world/robots/{entity_part(name)}"
+        rec.log(base, rr.Transform3D(translation=cells[int(has_human) + k]), static=True)
+        body_meshes = meshes.robot_body_meshes(robot.model)
+        dof = _dof_in_robot_order(robot, traj)
+        pos, rot = robot.fk(traj.root_pos, traj.root_quat_wxyz, dof, all_bodies=True)
+        bodies = sorted(body_meshes)
+        quat_xyzw = geo.matrix_to_quat_xyzw(rot[:, bodies])
+        robot_frames = np.arange(traj.num_frames)
+        robot_times = _times(robot_frames, traj.fps)
+        for i, body in enumerate(bodies):
+            path = f"{base}/{entity_part(robot.tree.body_names[body])}"
+            _log_mesh(rec, path, body_meshes[body])
+            _send_transforms(rec, path, robot_times, pos[:, body], quat_xyzw[:, i])
+            stats.entities.append(path)
+            stats.static_vertices += body_meshes[body].num_vertices
+        _log_series(rec, f"/plots/root_speed/{entity_part(name)}", robot_frames[1:], traj.fps,
+                    mt.speed(traj.root_pos, traj.fps), name, color)
+        _log_series(rec, f"/plots/activity/{entity_part(name)}", robot_frames[1:], traj.fps,
+                    mt.robot_activity(traj.dof_pos, traj.fps), name, color)
+        margin = limit_margin(traj)
+        if margin is not None:
+            _log_series(rec, f"/plots/limit_margin/{entity_part(name)}", robot_frames, traj.fps, margin, name, color)
+        stats.seconds[name] = time.perf_counter() - start
+
+    table = metrics_markdown(scene.metrics, robots)
+    if table:
+        rec.log("/metrics", rr.TextDocument(table, media_type=rr.MediaType.MARKDOWN), static=True)
+    stats.seconds["total"] = time.perf_counter() - clock
+    return stats
+
+
+def _log_series(rec: rr.RecordingStream, path: str, frames: np.ndarray, fps: float, values: np.ndarray,
+                name: str, color: tuple[int, int, int]) -> None:
+    rec.log(path, rr.SeriesLines(names=name, colors=color, widths=1.5), static=True)
+    rec.send_columns(path, indexes=_times(frames, fps), columns=rr.Scalars.columns(scalars=np.asarray(values, float)))

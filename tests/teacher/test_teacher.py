@@ -1,0 +1,97 @@
+"""The teacher on real robots and real clips."""
+
+import numpy as np
+import pytest
+
+from adamorph import geometry as geo
+from adamorph.metrics import evaluate
+from adamorph.motion.load import load_motion
+from adamorph.motion.skeleton import JOINT_INDEX, NUM_BODY_JOINTS
+from adamorph.robots.registry import get_robot
+from adamorph.teacher import TeacherConfig, TeacherSolver, build_targets, retarget_with_teacher
+from adamorph.teacher.solver import _Banded
+from tests.conftest import RUN, WALK_NORMAL
+
+
+def test_banded_assembly_equals_dense():
+    rng = np.random.default_rng(0)
+    frames, n = 5, 4
+    system = _Banded(frames, n)
+    dense = np.zeros((frames * n, frames * n))
+    diag = rng.normal(size=(frames, n, n))
+    diag = diag + np.swapaxes(diag, 1, 2)
+    system.add_diagonal_blocks(diag)
+    pairs = np.array([0, 2, 3])
+    cross = rng.normal(size=(3, n, n))
+    system.add_next_blocks(pairs, cross)
+    band1, band2 = rng.normal(size=(frames - 1, n)), rng.normal(size=(frames - 2, n))
+    system.add_band(1, band1)
+    system.add_band(2, band2)
+    for t in range(frames):
+        dense[t * n:(t + 1) * n, t * n:(t + 1) * n] += diag[t]
+    for k, t in enumerate(pairs):
+        dense[t * n:(t + 1) * n, (t + 1) * n:(t + 2) * n] += cross[k]
+    for t in range(frames - 1):
+        dense[t * n + np.arange(n), (t + 1) * n + np.arange(n)] += band1[t]
+    for t in range(frames - 2):
+        dense[t * n + np.arange(n), (t + 2) * n + np.arange(n)] += band2[t]
+    u = system.u
+    for i in range(frames * n):
+        for j in range(i, min(frames * n, i + u + 1)):
+            assert system.ab[u + i - j, j] == pytest.approx(dense[i, j])
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return load_motion(WALK_NORMAL)
+
+
+@pytest.mark.parametrize("name", ["unitree_g1", "booster_t1", "fourier_gr1t2"])
+def test_real_walk_quality(walk, name):
+    robot = get_robot(name)
+    targets = build_targets(walk, robot)
+    traj = TeacherSolver(robot).solve(targets)
+    metrics = evaluate(walk, robot, traj, targets.contacts, check_self_collision=False)
+    assert metrics["limit_violations"] == 0
+    assert metrics["keypoint_error_mm"] < 70
+    assert metrics["root_speed_pcc"] > 0.95
+    assert metrics["penetration_mm"] < 10
+    assert metrics["foot_skate_mps"] < 0.08
+    assert targets.contacts.mean(axis=0).min() > 0.3  # walking: each foot planted a good part of the time
+
+
+def test_tpose_gives_horizontal_arms_and_grounded_feet(walk):
+    from dataclasses import replace
+
+    frames = 10
+    standing = geo.axis_angle_to_matrix(np.array([np.pi / 2, 0, 0]))  # SMPL y-up -> world z-up
+    clip = replace(walk, root_position=np.tile([0.0, 0.0, 0.95], (frames, 1)),
+                   root_rotation=np.broadcast_to(standing, (frames, 3, 3)).copy(),
+                   local_rotations=np.broadcast_to(np.eye(3), (frames, NUM_BODY_JOINTS - 1, 3, 3)).copy())
+    for name in ("unitree_g1", "unitree_h1", "fourier_gr2"):
+        robot = get_robot(name)
+        traj = retarget_with_teacher(clip, robot)
+        pos, _ = robot.fk(traj.root_pos, traj.root_quat_wxyz, traj.dof_pos)
+        mapped = robot.mapped_smpl_joints
+        for side in ("left", "right"):
+            shoulder, elbow = pos[:, mapped.index(f"{side}_shoulder")], pos[:, mapped.index(f"{side}_elbow")]
+            arm = elbow - shoulder
+            # SMPL's own T-pose arms droop ~16 deg; "roughly horizontal" = within 30 deg (arms down: 90).
+            assert abs(arm[:, 2]).max() < 0.5 * np.linalg.norm(arm, axis=1).min(), (name, side)
+        from adamorph.metrics import foot_points_world
+
+        feet = foot_points_world(robot, traj)
+        assert np.abs(feet[..., 2]).max() < 0.03, name
+
+
+def test_large_initial_yaw_does_not_break_it():
+    clip = load_motion(RUN)
+    from dataclasses import replace
+
+    yaw = geo.axis_angle_to_matrix(np.array([0, 0, np.radians(160.0)]))
+    turned = replace(clip, root_position=clip.root_position @ yaw.T, root_rotation=yaw @ clip.root_rotation)
+    robot = get_robot("unitree_g1")
+    base = retarget_with_teacher(clip, robot)
+    rotated = retarget_with_teacher(turned, robot)
+    assert rotated.keypoint_error_m.mean() < base.keypoint_error_m.mean() + 0.005
+    np.testing.assert_allclose(rotated.dof_pos, base.dof_pos, atol=0.05)
