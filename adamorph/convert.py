@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from adamorph import __version__
-from adamorph.errors import InputError
+from adamorph.errors import InputError, describe_os_error
 from adamorph.motion.clip import HumanClip
 from adamorph.motion.features import compute_features
 from adamorph.motion.load import LoadOptions, load_motion
@@ -77,7 +77,7 @@ def convert_files(
         except InputError as exc:
             report.failed.append((source, str(exc)))
         except OSError as exc:
-            report.failed.append((source, f"{exc.filename or output}: {exc.strerror or exc}"))
+            report.failed.append((source, describe_os_error(exc, output)))
         if progress is not None:
             progress(source)
     return report

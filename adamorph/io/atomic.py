@@ -39,7 +39,10 @@ def atomic_output(path: str | os.PathLike) -> Iterator[BinaryIO]:
     target = Path(path)
     temp_name = target.parent / f".{target.name}.{secrets.token_hex(6)}.tmp"
     # os.open with 0o666 lets the umask decide the final permissions, as for a plain open().
-    fd = os.open(temp_name, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
+    try:
+        fd = os.open(temp_name, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
+    except OSError as exc:  # report the file the user named, not our temp name
+        raise _renamed(exc, temp_name, target) from None
     handle = os.fdopen(fd, "wb")
     try:
         yield handle  # type: ignore[misc]
@@ -47,12 +50,27 @@ def atomic_output(path: str | os.PathLike) -> Iterator[BinaryIO]:
         os.fsync(handle.fileno())
         handle.close()
         os.replace(temp_name, target)
-    except BaseException:
-        handle.close()
-        with contextlib.suppress(FileNotFoundError):
+    except BaseException as exc:
+        with contextlib.suppress(OSError):  # closing flushes, which fails again on a full disk
+            handle.close()
+        with contextlib.suppress(OSError):  # gone, or a read-only folder
             os.unlink(temp_name)
+        if isinstance(exc, OSError):
+            raise _renamed(exc, temp_name, target) from None
         raise
     _fsync_directory(target.parent)
+
+
+def _renamed(exc: OSError, temp: Path, target: Path) -> OSError:
+    """``exc`` naming ``target`` instead of our temp file (the user never asked for that name)."""
+    if exc.filename is not None and Path(exc.filename) == temp:
+        renamed = OSError(exc.errno, exc.strerror, str(target))
+    elif exc.filename is None and exc.errno:  # a write to our handle (ENOSPC, EFBIG), or h5py
+        renamed = OSError(exc.errno, os.strerror(exc.errno), str(target))
+    else:
+        return exc
+    renamed.__cause__ = exc.__cause__
+    return renamed
 
 
 def _fsync_directory(directory: Path) -> None:
@@ -78,8 +96,10 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         if not temp.exists():
             raise FileNotFoundError(f"{temp}: nothing was written")
         os.replace(temp, target)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
+    except BaseException as exc:
+        with contextlib.suppress(OSError):  # gone, or a read-only folder
             os.unlink(temp)
+        if isinstance(exc, OSError):
+            raise _renamed(exc, temp, target) from None
         raise
     _fsync_directory(target.parent)

@@ -17,6 +17,7 @@ Written atomically (temp file + rename); read back with ``read_robot_h5``.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import h5py
@@ -25,7 +26,7 @@ import numpy as np
 from adamorph import __version__
 from adamorph import geometry as geo
 from adamorph.errors import InputError
-from adamorph.io.atomic import atomic_path
+from adamorph.io.atomic import atomic_output
 from adamorph.motion.clip import HumanClip
 from adamorph.robots.trajectory import RobotTrajectory
 
@@ -39,7 +40,10 @@ class HDF5FormatError(InputError):
 
 def write_robot_h5(path: str | Path, trajectories: list[RobotTrajectory], human: HumanClip | None = None,
                    attrs: dict[str, str] | None = None) -> None:
-    with atomic_path(path) as temp, h5py.File(temp, "w") as h5:
+    # Built in memory, then written through atomic_output: HDF5 writing straight to a file that
+    # hits a full disk leaves a half file and can crash the interpreter when h5py cleans up.
+    buffer = io.BytesIO()
+    with h5py.File(buffer, "w") as h5:
         h5.attrs["format"] = FORMAT
         h5.attrs["format_version"] = FORMAT_VERSION
         h5.attrs["tool"] = f"adamorph {__version__}"
@@ -67,6 +71,8 @@ def write_robot_h5(path: str | Path, trajectories: list[RobotTrajectory], human:
             group.attrs["joint_range"] = traj.joint_range
             group.attrs["fps"] = traj.fps
             group.attrs["producer"] = traj.source
+    with atomic_output(path) as stream:
+        stream.write(buffer.getbuffer())
 
 
 def read_robot_h5(path: str | Path) -> tuple[dict[str, RobotTrajectory], dict[str, np.ndarray], dict]:

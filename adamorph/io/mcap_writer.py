@@ -13,6 +13,7 @@ package's own record classes, so the file layout follows the library's.
 from __future__ import annotations
 
 import struct
+import os
 import threading
 import zlib
 from collections import defaultdict, deque
@@ -61,6 +62,28 @@ class _PendingChunk:
         self.index = index  # channel -> (n, 2) uint64 [log time, offset in chunk]
 
 
+INLINE_COMPRESS_BYTES = 1 << 20
+_POOL: tuple[int, int, ThreadPoolExecutor] | None = None  # (pid, threads, pool)
+_COMPRESSORS = threading.local()
+
+
+def _shared_pool(threads: int) -> ThreadPoolExecutor:
+    """One compression pool per process (re-created after fork: threads do not survive it)."""
+    global _POOL
+    if _POOL is None or _POOL[0] != os.getpid() or _POOL[1] != threads:
+        _POOL = (os.getpid(), threads, ThreadPoolExecutor(max_workers=threads, thread_name_prefix="mcap-zstd"))
+    return _POOL[2]
+
+
+def _compress(data: memoryview, level: int) -> tuple[bytes, int]:
+    key = f"level{level}"
+    compressor = getattr(_COMPRESSORS, key, None)
+    if compressor is None:  # ZstdCompressor is not thread-safe: one per thread and level
+        compressor = zstandard.ZstdCompressor(level=level)
+        setattr(_COMPRESSORS, key, compressor)
+    return compressor.compress(data), zlib.crc32(data)
+
+
 class FrameBatchMcapWriter:
     """Write an MCAP file whose messages arrive as batches of frames (one message per channel each).
 
@@ -73,8 +96,7 @@ class FrameBatchMcapWriter:
         self._stream = stream
         self._chunk_size = chunk_size
         self._zstd_level = zstd_level
-        self._local = threading.local()
-        self._pool = ThreadPoolExecutor(max_workers=max(1, threads), thread_name_prefix="mcap-zstd")
+        self._threads = max(1, threads)
         self._pending: deque[_PendingChunk] = deque()
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
@@ -156,8 +178,7 @@ class FrameBatchMcapWriter:
                      for channel, rel in record_starts.items()}
             data = memoryview(blob)[begin : int(row_starts[stop])]
             self._pending.append(_PendingChunk(
-                self._pool.submit(self._compress, data), int(log_time_ns[start]),
-                int(log_time_ns[stop - 1]), len(data), index))
+                self._submit(data), int(log_time_ns[start]), int(log_time_ns[stop - 1]), len(data), index))
         if self._message_start_time is None:
             self._message_start_time = int(log_time_ns[0])
         self._message_end_time = max(self._message_end_time, int(log_time_ns[-1]))
@@ -172,11 +193,14 @@ class FrameBatchMcapWriter:
         edges = [0, *[int(c) for c in cuts if 0 < c < num_rows], num_rows]
         return list(zip(edges[:-1], edges[1:]))
 
-    def _compress(self, data: memoryview) -> tuple[bytes, int]:
-        compressor = getattr(self._local, "compressor", None)
-        if compressor is None:  # ZstdCompressor is not thread-safe: one per worker thread
-            compressor = self._local.compressor = zstandard.ZstdCompressor(level=self._zstd_level)
-        return compressor.compress(data), zlib.crc32(data)
+    def _submit(self, data: memoryview) -> Future:
+        """Compress big chunks on the shared pool; small ones inline (a thread hand-off costs more
+        than compressing a short clip: measured ~3 ms per file on 130-frame Bandai clips)."""
+        if self._threads == 1 or len(data) < INLINE_COMPRESS_BYTES:
+            done: Future = Future()
+            done.set_result(_compress(data, self._zstd_level))
+            return done
+        return _shared_pool(self._threads).submit(_compress, data, self._zstd_level)
 
     def _write_chunk(self, chunk: _PendingChunk) -> None:
         compressed, crc = chunk.compressed.result()
@@ -212,7 +236,7 @@ class FrameBatchMcapWriter:
             while self._pending:
                 self._write_chunk(self._pending.popleft())
         finally:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._cancel_pending()
         self._write_record(DataEnd(data_section_crc=0))  # 0 = not computed (allowed by the spec)
         summary_start = self._stream.tell()
         builder = RecordBuilder()
@@ -251,7 +275,15 @@ class FrameBatchMcapWriter:
     def abort(self) -> None:
         """Stop background work without writing anything more (on errors)."""
         self._finished = True
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._cancel_pending()
+
+    def _cancel_pending(self) -> None:
+        for chunk in self._pending:
+            chunk.compressed.cancel()
+        for chunk in self._pending:
+            if not chunk.compressed.cancelled():
+                chunk.compressed.result()
+        self._pending.clear()
 
 
 # -- frame streams -------------------------------------------------------------------------------

@@ -18,6 +18,7 @@ from __future__ import annotations
 from adamorph.errors import InputError
 
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,7 @@ from adamorph.motion.clip import HumanClip
 from adamorph.motion.skeleton import BodyModel
 
 RATE_KEYS = ("mocap_framerate", "mocap_frame_rate", "frame_rate", "fps")
+MAX_FPS = 10_000.0  # motion capture runs at 30-1000 Hz; a larger rate is a corrupt field
 
 
 class AMASSError(InputError):
@@ -54,8 +56,10 @@ def _array(data: np.lib.npyio.NpzFile, key: str, path: Path) -> np.ndarray:
         value = data[key]
     except ValueError:
         raise AMASSError(f"{path}: key {key!r} holds Python objects (refused: npz is read with allow_pickle=False)") from None
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+    except (zipfile.BadZipFile, OSError, EOFError, zlib.error) as exc:
         raise AMASSError(f"{path}: key {key!r} is unreadable ({exc})") from None
+    if not isinstance(value, np.ndarray):  # NpzFile hands back raw bytes for a non-.npy member
+        raise AMASSError(f"{path}: key {key!r} is not a numpy array (corrupt or hand-made npz)")
     if value.dtype.kind in "OV":
         raise AMASSError(f"{path}: key {key!r} has unsupported dtype {value.dtype}")
     return value
@@ -79,6 +83,8 @@ def _text(data, key: str, path: Path, default: str) -> str:
     if key not in data.files:
         return default
     value = _array(data, key, path)
+    if value.size != 1:
+        raise AMASSError(f"{path}: {key!r} must be one string, got shape {value.shape}")
     if value.dtype.kind == "S":
         return value.item().decode("utf-8", "replace").strip()
     if value.dtype.kind == "U":
@@ -131,8 +137,8 @@ def read_amass(path: str | Path, body: BodyModel, source_fps: float | None = Non
             fps = float(source_fps)
         else:
             raise AMASSError(f"{path}: no frame rate key ({', '.join(RATE_KEYS)}); pass --source-fps")
-        if not np.isfinite(fps) or fps <= 0:
-            raise AMASSError(f"{path}: frame rate {fps} is not positive")
+        if not np.isfinite(fps) or fps <= 0 or fps > MAX_FPS:
+            raise AMASSError(f"{path}: frame rate {fps} is not a positive rate up to {MAX_FPS:g} Hz")
     num_frames = root.shape[0]
     rest_offsets = body.rest_offsets(betas)
     return HumanClip(

@@ -23,6 +23,7 @@ _POSITION_AXES = {"xposition": 0, "yposition": 1, "zposition": 2}
 _ROTATION_AXES = {"xrotation": "X", "yrotation": "Y", "zrotation": "Z"}
 MAX_FRAMES = 10_000_000  # beyond this a header is corrupt, not a long capture
 MAX_JOINTS = 1_000
+MIN_FRAME_TIME = 1e-4  # 10 kHz: faster than any capture system, so a smaller value is corrupt
 
 
 class BVHError(InputError):
@@ -227,8 +228,9 @@ def parse_bvh(text: str, path: str = "<string>") -> BVHMotion:
         frame_time = float(match.group(2))
     except ValueError:
         raise BVHError(f"{path}: bad Frames/Frame Time values {match.group(1)!r} / {match.group(2)!r}") from None
-    if not np.isfinite(frame_time) or frame_time <= 0 or frame_time > 10:
-        raise BVHError(f"{path}: Frame Time {match.group(2)} is not a positive duration in seconds")
+    if not np.isfinite(frame_time) or frame_time < MIN_FRAME_TIME or frame_time > 10:
+        raise BVHError(f"{path}: Frame Time {match.group(2)} is not a frame period in seconds "
+                       f"({MIN_FRAME_TIME:g} to 10)")
     if declared <= 0 or declared > MAX_FRAMES:
         raise BVHError(f"{path}: declares {declared} frames")
     width = skeleton.num_channels

@@ -19,6 +19,8 @@ from adamorph.motion.skeleton import BodyModel, load_embedded_body_model, load_s
 
 MOTION_SUFFIXES = (".bvh", ".npz")
 DEFAULT_FPS = 30.0  # the paper's control rate
+MAX_ROOT_DISTANCE_M = 1e4  # a capture volume is metres wide; beyond 10 km the units or file are wrong
+MAX_STATURE_M = 10.0  # the fitted body: beyond this the shape parameters are corrupt
 
 
 @dataclass(frozen=True)
@@ -45,6 +47,13 @@ def _user_joint_map(path: str) -> JointMap:
 
 
 def _amass_model_type(path: Path) -> tuple[str, str, int]:
+    try:
+        return _amass_model_type_unchecked(path)
+    except Exception as exc:  # noqa: BLE001 - read_amass gives the precise reason for a good file
+        raise InputError(f"{path}: not a readable AMASS npz ({type(exc).__name__}: {exc})") from None
+
+
+def _amass_model_type_unchecked(path: Path) -> tuple[str, str, int]:
     with np.load(path, allow_pickle=False) as data:
         keys = set(data.files)
         gender = str(data["gender"]) if "gender" in keys and data["gender"].dtype.kind in "US" else "neutral"
@@ -76,8 +85,21 @@ def load_motion(path: str | Path, options: LoadOptions = LoadOptions()) -> Human
         clip = read_amass(path, body, source_fps=options.source_fps)
     else:
         raise InputError(f"{path}: unsupported file type {suffix or '(none)'} (expected .bvh or .npz)")
+    check_plausible(clip, path)
     clip = replace(clip, name=path.stem)
     return resample_clip(clip, options.fps)
+
+
+def check_plausible(clip: HumanClip, path: Path) -> None:
+    """Refuse finite-but-absurd values (1e300 positions, giant bodies) before they overflow downstream."""
+    root = np.abs(clip.root_position)
+    if not np.isfinite(root).all() or (root.size and root.max() > MAX_ROOT_DISTANCE_M):
+        raise InputError(f"{path}: root position reaches {root.max():.3g} m, not a plausible capture "
+                         f"(corrupt file, or wrong --units?)")
+    if not np.isfinite(clip.stature_m) or clip.stature_m > MAX_STATURE_M \
+            or not np.isfinite(clip.rest_offsets).all():
+        raise InputError(f"{path}: the body is {clip.stature_m:.3g} m tall, not a plausible subject "
+                         f"(corrupt shape parameters 'betas'?)")
 
 
 def _number_or_text(value: str) -> float | str:

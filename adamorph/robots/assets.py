@@ -91,13 +91,18 @@ def load_spec(
     add_free_joint: bool = True,
 ) -> mujoco.MjSpec:
     """Parse an MJCF or URDF file into an editable ``MjSpec`` with a free root joint."""
-    if fmt == "urdf":
-        xml = urdf_to_xml(path, package_dirs or {})
-        spec = mujoco.MjSpec.from_string(xml)
-    elif fmt == "mjcf":
-        spec = mujoco.MjSpec.from_file(str(path))
-    else:
+    if fmt not in ("urdf", "mjcf"):
         raise AssetError(f"unknown asset format '{fmt}' (use 'mjcf' or 'urdf')")
+    try:
+        if fmt == "urdf":
+            spec = mujoco.MjSpec.from_string(urdf_to_xml(path, package_dirs or {}))
+        else:
+            spec = mujoco.MjSpec.from_file(str(path))
+    except (ET.ParseError, ValueError, UnicodeDecodeError) as exc:  # MuJoCo raises ValueError on bad XML
+        if isinstance(exc, AssetError):
+            raise
+        detail = " ".join(str(exc).split())
+        raise AssetError(f"{path}: not a readable {fmt.upper()} file ({detail})") from None
     if add_free_joint:
         _ensure_free_root(spec, root_body)
     return spec

@@ -7,11 +7,13 @@ the kinematic tree; the file is validated by loading it before it is returned.
 
 from __future__ import annotations
 
-import re
+import contextlib
 import os
+import re
 import tempfile
 from pathlib import Path
 
+from adamorph.errors import InputError
 from adamorph.robots.assets import compile_model, guess_format
 from adamorph.robots.draft import draft_robot_toml
 from adamorph.robots.registry import default_robots_dir, load_robot_file
@@ -96,18 +98,44 @@ def write_starter_robot_file(
     licence: str = "unknown",
 ) -> Path:
     """Inspect a user MJCF/URDF, guess the map, write ``<out_dir>/<name>.toml`` and validate it."""
-    model_path = Path(model_path).resolve()
+    given, model_path = model_path, Path(model_path).resolve()
     out_dir = Path(out_dir or default_robots_dir())
-    out_dir.mkdir(parents=True, exist_ok=True)
     fmt = guess_format(model_path)
-    root = _root_body_name(model_path, fmt)
-    model = compile_model(model_path, fmt, root)
-    body_map, feet = guess_body_map(tree_from_model(model))
+    try:
+        root = _root_body_name(model_path, fmt)
+        model = compile_model(model_path, fmt, root)
+        body_map, feet = guess_body_map(tree_from_model(model))
+    except InputError as exc:  # name the user's file in every message
+        if str(exc).startswith((str(given), str(model_path))):
+            raise
+        raise RobotSpecError(f"{given}: {exc} (write the robot file by hand: see robots/README.md)") from None
     asset = AssetSpec(package="", path=str(model_path), format=fmt)
     text = draft_robot_toml(
         name, model, asset, root, body_map, feet, maker, licence, description=f"starter file from {model_path.name}"
     )
     path = out_dir / f"{name}.toml"
+    created = not out_dir.exists()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        _validate_and_place(text, path)
+    except InputError as exc:
+        _remove_if_empty(out_dir, created)
+        raise RobotSpecError(f"{given}: the guessed starter file does not load: {exc} "
+                             f"(write the robot file by hand: see robots/README.md)") from None
+    except BaseException:
+        _remove_if_empty(out_dir, created)
+        raise
+    return path
+
+
+def _remove_if_empty(directory: Path, created: bool) -> None:
+    if created:
+        with contextlib.suppress(OSError):
+            directory.rmdir()  # fails (and is kept) unless empty
+
+
+def _validate_and_place(text: str, path: Path) -> None:
+    out_dir = path.parent
     # Validate in a scratch folder under the same name (the loader checks name == file stem),
     # then rename into place: a guess that does not load never leaves a file behind.
     with tempfile.TemporaryDirectory(dir=out_dir, prefix=".starter-") as scratch:
@@ -115,4 +143,3 @@ def write_starter_robot_file(
         draft.write_text(text)
         load_robot_file(draft)  # raises RobotSpecError if the guess does not load
         os.replace(draft, path)
-    return path

@@ -27,6 +27,8 @@ def resolve_robot_names(requested: Iterable[str]) -> list[str]:
                 names.append(name)
             else:
                 raise RobotSpecError(f"--robots: unknown robot {name!r} (registered: {', '.join(known)})")
+    if not names:
+        raise RobotSpecError(f"--robots: no robot names given (use 'all' or names from `adamorph robots`)")
     return list(dict.fromkeys(names))
 
 

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from adamorph import geometry as geo
 from adamorph.errors import InputError
 from adamorph.motion.clip import HumanClip
 from adamorph.motion.skeleton import SMPL_BODY_JOINTS, SMPL_BODY_PARENTS
@@ -113,7 +112,6 @@ def load_h5(path: Path) -> Scene:
 
     trajectories, human, attrs = read_robot_h5(path)
     joints = human.get("joint_positions_m")
-    rotations = None
     if joints is not None:
         joints = np.asarray(joints, dtype=np.float64)
         if joints.ndim != 3 or joints.shape[1:] != (len(SMPL_BODY_JOINTS), 3):
@@ -126,7 +124,6 @@ def load_h5(path: Path) -> Scene:
     metrics_text = attrs.get(METRICS_ATTR)
     metrics = _parse_metrics({METRICS_ATTR: metrics_text}, str(path)) if metrics_text else {}
     name = Path(str(attrs.get("source_file", "") or path.stem)).stem
-    del rotations
     return Scene(source=path, name=name, subject=str(attrs.get("subject", "")), fps=fps, joint_positions=joints,
                  joint_rotations=None, clip=None, trajectories=trajectories, metrics=metrics)
 
@@ -162,7 +159,3 @@ def select_robots(scene: Scene, robots: tuple[str, ...] | list[str] | None) -> l
         raise ViewInputError(f"{scene.source}: no trajectory for robot(s) {', '.join(missing)} "
                              f"(in file: {', '.join(available) or 'none'})")
     return wanted
-
-
-def root_quat_xyzw(traj: RobotTrajectory) -> np.ndarray:
-    return geo.quat_wxyz_to_xyzw(traj.root_quat_wxyz)

@@ -56,8 +56,8 @@ def test_bad_npz_files(tmp_path, walk_clip):
         "missing_trans.npz": ({k: v for k, v in good.items() if k != "trans"}, "missing keys"),
         "wrong_shape.npz": ({**good, "trans": good["trans"][:, :2]}, "shape"),
         "nan.npz": ({**good, "poses": np.where(np.arange(156) == 5, np.nan, good["poses"])}, "NaN"),
-        "zero_rate.npz": ({**good, "mocap_framerate": np.array(0.0)}, "not positive"),
-        "negative_rate.npz": ({**good, "mocap_framerate": np.array(-30.0)}, "not positive"),
+        "zero_rate.npz": ({**good, "mocap_framerate": np.array(0.0)}, "not a positive"),
+        "negative_rate.npz": ({**good, "mocap_framerate": np.array(-30.0)}, "not a positive"),
         "objects.npz": ({**good, "betas": np.array([object()], dtype=object)}, "allow_pickle"),
         "frames.npz": ({**good, "trans": good["trans"][:10]}, "frames"),
     }

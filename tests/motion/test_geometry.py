@@ -74,3 +74,10 @@ def test_slerp_resample_120_to_30_of_a_rotation_ramp():
     # Off-grid times interpolate along the geodesic (not by picking neighbours).
     mid = geo.slerp_resample(ramp, times_120, np.array([1.0 / 240.0]))[0]
     np.testing.assert_allclose(mid, geo.axis_angle_to_matrix(np.radians(90.0) / 240.0 * axis), atol=1e-12)
+
+
+def test_euler_matches_scipy_for_every_order():
+    angles = np.random.default_rng(7).uniform(-180, 180, (100, 3))
+    for order in ("ZXY", "XYZ", "YZX", "ZYX", "XZY", "YXZ"):
+        expected = Rotation.from_euler(order, angles, degrees=True).as_matrix()
+        np.testing.assert_allclose(geo.euler_to_matrix(angles, order), expected, atol=1e-13)

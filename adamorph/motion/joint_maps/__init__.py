@@ -20,6 +20,7 @@ from adamorph.errors import InputError
 
 import tomllib
 from dataclasses import dataclass, field
+from functools import lru_cache
 from importlib.resources import files
 from pathlib import Path
 
@@ -94,10 +95,16 @@ def load_joint_map(path: str | Path) -> JointMap:
     )
 
 
-def builtin_joint_maps() -> list[JointMap]:
+@lru_cache(maxsize=1)
+def _builtin_joint_maps() -> tuple[JointMap, ...]:
     folder = files("adamorph.motion.joint_maps")
-    return [load_joint_map(Path(str(entry))) for entry in sorted(folder.iterdir(), key=lambda e: e.name)
-            if entry.name.endswith(".toml")]
+    return tuple(load_joint_map(Path(str(entry))) for entry in sorted(folder.iterdir(), key=lambda e: e.name)
+                 if entry.name.endswith(".toml"))
+
+
+def builtin_joint_maps() -> list[JointMap]:
+    """The shipped maps (parsed once per process)."""
+    return list(_builtin_joint_maps())
 
 
 def match_count(joint_map: JointMap, capture_names: list[str]) -> int:
