@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,12 +37,12 @@ def clip_metadata(clip: HumanClip) -> dict[str, str]:
     }
 
 
-def write_clip_mcap(clip: HumanClip, output: Path) -> None:
+def write_clip_mcap(clip: HumanClip, output: Path, durable: bool = True) -> None:
     from adamorph.io.mcap_human import write_human_mcap  # noqa: PLC0415 - keeps `import adamorph` light
 
     features = compute_features(clip.root_position, clip.root_rotation, clip.local_rotations, clip.fps)
     _, joint_positions = clip.global_joints()
-    write_human_mcap(output, clip, features, joint_positions, clip_metadata(clip))
+    write_human_mcap(output, clip, features, joint_positions, clip_metadata(clip), durable=durable)
 
 
 def output_path_for(source: Path, output_dir: Path) -> Path:
@@ -71,7 +72,7 @@ def convert_files(
             if output in outputs_seen:
                 raise InputError(f"{source}: output name {output.name} already used by {outputs_seen[output]}")
             clip = load_motion(source, options)
-            write_clip_mcap(clip, output)
+            write_clip_mcap(clip, output, durable=False)  # one os.sync() for the batch, below
             outputs_seen[output] = source
             report.converted.append((source, output, clip.num_frames))
         except InputError as exc:
@@ -80,5 +81,7 @@ def convert_files(
             report.failed.append((source, describe_os_error(exc, output)))
         if progress is not None:
             progress(source)
+    if report.converted:
+        os.sync()
     return report
 

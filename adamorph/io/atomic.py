@@ -29,12 +29,14 @@ def refuse_overwriting_inputs(output: str | os.PathLike, inputs: Iterable[str | 
 
 
 @contextlib.contextmanager
-def atomic_output(path: str | os.PathLike) -> Iterator[BinaryIO]:
+def atomic_output(path: str | os.PathLike, durable: bool = True) -> Iterator[BinaryIO]:
     """Open a binary temp file next to ``path``; on success fsync it and rename it over ``path``.
 
     The temp file lives in the same directory so ``os.replace`` is an atomic rename on the same
     file system. On any exception, KeyboardInterrupt included, the temp file is removed and
-    ``path`` is left untouched.
+    ``path`` is left untouched. ``durable=False`` skips the fsyncs (the rename is still atomic,
+    so readers never see a partial file): batch jobs that write thousands of small files do one
+    ``os.sync()`` at the end instead (measured 2.5 ms per file saved, ~20% of a short clip).
     """
     target = Path(path)
     temp_name = target.parent / f".{target.name}.{secrets.token_hex(6)}.tmp"
@@ -47,7 +49,8 @@ def atomic_output(path: str | os.PathLike) -> Iterator[BinaryIO]:
     try:
         yield handle  # type: ignore[misc]
         handle.flush()
-        os.fsync(handle.fileno())
+        if durable:
+            os.fsync(handle.fileno())
         handle.close()
         os.replace(temp_name, target)
     except BaseException as exc:
@@ -58,7 +61,8 @@ def atomic_output(path: str | os.PathLike) -> Iterator[BinaryIO]:
         if isinstance(exc, OSError):
             raise _renamed(exc, temp_name, target) from None
         raise
-    _fsync_directory(target.parent)
+    if durable:
+        _fsync_directory(target.parent)
 
 
 def _renamed(exc: OSError, temp: Path, target: Path) -> OSError:

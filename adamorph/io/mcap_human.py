@@ -55,7 +55,10 @@ EXPECTED_SCHEMAS = {
 BATCH_FRAMES = 4096  # frames encoded per numpy batch: big enough to amortise, small for the cache
 # Chunk compression level. Float64 payloads compress only to ~55-60% whatever the level; level 3
 # (the mcap package's default) costs ~1.5x the CPU of level 1 here for 3% smaller files.
-ZSTD_LEVEL = 1
+# Negative zstd levels trade ~7% file size for 2.5x compression speed (level 1: 543 MB/s, ratio
+# 0.645; level -3: 1349 MB/s, 0.691, measured on a 481-frame Bandai clip): compression was the
+# largest single cost of `convert`.
+ZSTD_LEVEL = -3
 
 
 class MCAPFormatError(InputError):
@@ -158,24 +161,24 @@ def metadata_records(metadata: dict[str, str]) -> dict[str, dict[str, str]]:
 
 
 def write_streams_mcap(path: str | os.PathLike, clip: HumanClip, streams: list[FrameStream],
-                       metadata: dict[str, str], *, zstd_level: int = ZSTD_LEVEL) -> None:
+                       metadata: dict[str, str], *, zstd_level: int = ZSTD_LEVEL, durable: bool = True) -> None:
     """Write frame-aligned ``streams`` on the clip's frame times, atomically at ``path``."""
     log_times = frame_log_times_ns(clip.num_frames, clip.fps)
-    with atomic_output(path) as stream:
+    with atomic_output(path, durable=durable) as stream:
         write_frame_streams(stream, log_times, streams, metadata_records(metadata),
                             max_batch_frames=BATCH_FRAMES, zstd_level=zstd_level)
 
 
 def write_human_mcap(path: str | os.PathLike, clip: HumanClip, features: CanonicalFeatures,
                      joint_positions: np.ndarray, metadata: dict[str, str], *,
-                     zstd_level: int = ZSTD_LEVEL) -> None:
+                     zstd_level: int = ZSTD_LEVEL, durable: bool = True) -> None:
     """Write ``clip`` (+ its features and FK joint positions (T, 22, 3)) as a Zstd-chunked MCAP.
 
     The file appears atomically at ``path`` once complete. ``metadata`` (source file, format, fps,
     body model, tool version, ...) is stored as the "adamorph" metadata record.
     """
     write_streams_mcap(path, clip, [HumanStream(clip, features, joint_positions)], metadata,
-                       zstd_level=zstd_level)
+                       zstd_level=zstd_level, durable=durable)
 
 
 # -- reading -------------------------------------------------------------------------------------

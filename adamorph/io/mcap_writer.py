@@ -62,7 +62,7 @@ class _PendingChunk:
         self.index = index  # channel -> (n, 2) uint64 [log time, offset in chunk]
 
 
-INLINE_COMPRESS_BYTES = 1 << 20
+INLINE_COMPRESS_BYTES = 8 << 20
 _POOL: tuple[int, int, ThreadPoolExecutor] | None = None  # (pid, threads, pool)
 _COMPRESSORS = threading.local()
 

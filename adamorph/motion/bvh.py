@@ -109,8 +109,8 @@ class BVHMotion:
                 global_pos[:, joint] = local_trans[:, joint]
             else:
                 global_rot[:, joint] = global_rot[:, parent] @ local_rot[:, joint]
-                global_pos[:, joint] = global_pos[:, parent] + np.einsum(
-                    "tij,tj->ti", global_rot[:, parent], local_trans[:, joint])
+                global_pos[:, joint] = global_pos[:, parent] + (
+                    global_rot[:, parent] @ local_trans[:, joint, :, None])[..., 0]
         return global_rot, global_pos
 
 

@@ -236,11 +236,12 @@ def bvh_to_clip(
     rest_joints = body.rest_joints(betas)
     num_frames = motion.num_frames
     global_rot = np.empty((num_frames, NUM_BODY_JOINTS, 3, 3))
+    mapped = sorted(cap)
+    columns = [cap[j] for j in mapped]
+    # R_j = C G_c (G_c^T)^T C^T for all mapped joints in two batched matmuls.
+    global_rot[:, mapped] = (world @ capture_rot[:, columns]) @ (np.swapaxes(tpose[columns], -1, -2) @ world.T)
     for j in range(NUM_BODY_JOINTS):
-        if j in cap:
-            c = cap[j]
-            global_rot[:, j] = world @ capture_rot[:, c] @ (tpose[c].T @ world.T)
-        else:
+        if j not in cap:  # parents come first in SMPL order, so the parent is already set
             global_rot[:, j] = global_rot[:, SMPL_BODY_PARENTS[j]]
     parents = list(SMPL_BODY_PARENTS[1:])
     local = np.swapaxes(global_rot[:, parents], -1, -2) @ global_rot[:, 1:]

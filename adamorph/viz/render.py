@@ -84,7 +84,7 @@ class OffscreenRenderer:
 
 @dataclass
 class RobotCamera:
-    renderer: object  # mujoco.Renderer
+    renderer: OffscreenRenderer
     model: object
     data: object
     camera: object
@@ -127,7 +127,7 @@ def _add_floor(scene, center_xy: np.ndarray) -> None:  # noqa: ANN001
 
     if scene.ngeom >= scene.maxgeom:
         return
-    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_PLANE, np.array([8.0, 8.0, 0.25]),
+    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_PLANE, np.array([60.0, 60.0, 0.5]),
                         np.array([center_xy[0], center_xy[1], 0.0]), np.eye(3).ravel(), np.array(FLOOR_RGBA, np.float32))
     scene.ngeom += 1
 

@@ -44,7 +44,7 @@ PALETTE = [  # distinguishable series colours (Tableau-like)
     (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
     (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207), (174, 199, 232), (255, 187, 120),
 ]  # fmt: skip
-HUMAN_COLOR = (240, 240, 240)
+HUMAN_COLOR = (255, 128, 0)  # skeleton: orange, unlike any robot
 APP_ID = "adamorph"
 
 
