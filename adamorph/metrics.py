@@ -75,21 +75,33 @@ def foot_points_world(robot: Robot, traj: RobotTrajectory) -> np.ndarray:
     return pos[:, ids] + np.einsum("tkij,kj->tki", rot[:, ids], robot.foot_points.reshape(4, 3))
 
 
-def self_collision_frames(robot: Robot, traj: RobotTrajectory, stride: int = 1) -> int:
-    """Frames where two non-adjacent robot bodies interpenetrate by more than 1 cm (MuJoCo contacts)."""
+def _deep_contact_pairs(robot: Robot, data: mujoco.MjData, qpos: np.ndarray) -> set[tuple[int, int]]:
     model = robot.model
-    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_collision(model, data)
+    pairs = set()
+    for contact in data.contact[: data.ncon]:
+        b1, b2 = int(model.geom_bodyid[contact.geom1]), int(model.geom_bodyid[contact.geom2])
+        if b1 != 0 and b2 != 0 and b1 != b2 and contact.dist < -SELF_COLLISION_DEPTH_M:
+            pairs.add((min(b1, b2), max(b1, b2)))
+    return pairs
+
+
+def self_collision_frames(robot: Robot, traj: RobotTrajectory, stride: int = 1) -> int:
+    """Frames where two robot bodies interpenetrate by more than 1 cm (MuJoCo contacts).
+
+    Pairs already interpenetrating in the model's own default pose (overlapping collision hulls
+    at a joint, common in URDF conversions) are model artefacts, not motion faults: excluded.
+    """
+    data = mujoco.MjData(robot.model)
+    resting = _deep_contact_pairs(robot, data, robot.qpos(np.zeros(3) + [0, 0, 1.0], np.array([1.0, 0, 0, 0]),
+                                                          robot.default_dof_pos))
     frames = 0
     for t in range(0, traj.num_frames, stride):
-        data.qpos[:] = robot.qpos(traj.root_pos[t], traj.root_quat_wxyz[t], traj.dof_pos[t])
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_collision(model, data)
-        for contact in data.contact[: data.ncon]:
-            b1, b2 = model.geom_bodyid[contact.geom1], model.geom_bodyid[contact.geom2]
-            if b1 == 0 or b2 == 0 or contact.dist > -SELF_COLLISION_DEPTH_M:
-                continue  # world/floor geoms, or shallow
+        qpos = robot.qpos(traj.root_pos[t], traj.root_quat_wxyz[t], traj.dof_pos[t])
+        if _deep_contact_pairs(robot, data, qpos) - resting:
             frames += 1
-            break
     return frames
 
 

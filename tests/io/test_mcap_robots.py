@@ -171,7 +171,8 @@ def test_rerun_imports_robot_frames(scene, written) -> None:  # noqa: ANN001
         if not chunk.entity_path.endswith("/tf") or chunk.is_static:
             continue
         record_batch = chunk.to_record_batch()
-        batch = record_batch.to_pydict()
+        batch = {name: record_batch.column(name).to_pylist() for name in record_batch.schema.names
+                 if name.startswith("Transform3D:")}  # time columns need pandas to become Python
         times = record_batch.column("timestamp").cast(pa.int64()).to_pylist()
         for time, child, parent, translation in zip(times, batch["Transform3D:child_frame"],
                                                     batch["Transform3D:parent_frame"],

@@ -28,7 +28,8 @@ def test_rerun_reads_tf_as_transform_frames(tmp_path: Path, random_clip) -> None
         if chunk.entity_path != "/tf" or chunk.is_static:
             continue
         record_batch = chunk.to_record_batch()
-        batch = record_batch.to_pydict()
+        batch = {name: record_batch.column(name).to_pylist() for name in record_batch.schema.names
+                 if name.startswith("Transform3D:")}  # time columns need pandas to become Python
         times_ns = record_batch.column("timestamp").cast(pa.int64()).to_pylist()  # the message time
         for time, child, parent, translation, quaternion in zip(
                 times_ns, batch["Transform3D:child_frame"], batch["Transform3D:parent_frame"],
