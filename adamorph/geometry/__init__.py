@@ -37,6 +37,7 @@ __all__ = [
     "geodesic_angle",
     "slerp_resample",
     "rotation_between",
+    "canonical_quat_wxyz",
     "wahba",
 ]
 
@@ -175,6 +176,12 @@ def slerp_resample(mats: np.ndarray, src_times: np.ndarray, dst_times: np.ndarra
     for j in range(tracks.shape[1]):
         out[:, j] = Slerp(src_times, Rotation.from_matrix(tracks[:, j]))(dst_times).as_matrix()
     return out.reshape((len(dst_times),) + inner + (3, 3))
+
+
+def canonical_quat_wxyz(quat_wxyz: np.ndarray) -> np.ndarray:
+    """The same rotation with w >= 0 (q and -q are one rotation; files store one of them)."""
+    quat_wxyz = np.asarray(quat_wxyz, dtype=np.float64)
+    return np.where(quat_wxyz[..., :1] < 0, -quat_wxyz, quat_wxyz)
 
 
 def rotation_between(src_dirs: np.ndarray, dst_dirs: np.ndarray) -> np.ndarray:

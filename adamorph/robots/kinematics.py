@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adamorph.robots.rotations import quat_to_mat
+from adamorph import geometry as geo
 from adamorph.robots.tree import HINGE, KinematicTree
 
 
@@ -37,7 +37,7 @@ def forward_kinematics_full(
     """FK of every body for T frames: root_pos (T,3), root_quat_wxyz (T,4), dof_pos (T,N)."""
     root_pos = np.asarray(root_pos, dtype=np.float64).reshape(-1, 3)
     frames = root_pos.shape[0]
-    root_rot = quat_to_mat(np.asarray(root_quat_wxyz, dtype=np.float64).reshape(frames, 4))
+    root_rot = geo.quat_wxyz_to_matrix(np.asarray(root_quat_wxyz, dtype=np.float64).reshape(frames, 4))
     q = np.asarray(dof_pos, dtype=np.float64).reshape(frames, tree.ndof) - tree.joint_ref
     sin, cos1 = np.sin(q), 1.0 - np.cos(q)
     nb, nj = tree.nbody, tree.ndof
@@ -45,7 +45,7 @@ def forward_kinematics_full(
     rot: list[np.ndarray] = [np.broadcast_to(np.eye(3), (frames, 3, 3))] * nb
     axes = np.zeros((frames, nj, 3))
     anchors = np.zeros((frames, nj, 3))
-    local_rot = quat_to_mat(tree.body_quat)
+    local_rot = geo.quat_wxyz_to_matrix(tree.body_quat)
     for b in range(1, nb):
         if b == tree.root_body:
             # A free joint replaces the body's own offset (as in MuJoCo).

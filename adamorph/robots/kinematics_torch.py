@@ -8,21 +8,8 @@ from __future__ import annotations
 
 import torch
 
+from adamorph.geometry import torch as tgeo
 from adamorph.robots.tree import HINGE, KinematicTree
-
-
-def quat_to_mat_torch(q: torch.Tensor) -> torch.Tensor:
-    """(..., 4) wxyz -> (..., 3, 3); normalises the quaternion first."""
-    q = q / q.norm(dim=-1, keepdim=True)
-    w, x, y, z = q.unbind(-1)
-    return torch.stack(
-        [
-            torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            torch.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            torch.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
 
 
 class TorchFK(torch.nn.Module):
@@ -33,7 +20,7 @@ class TorchFK(torch.nn.Module):
         self.tree = tree
         f = lambda a: torch.as_tensor(a, dtype=dtype)  # noqa: E731
         self.register_buffer("body_pos", f(tree.body_pos))
-        self.register_buffer("body_rot", quat_to_mat_torch(f(tree.body_quat)))
+        self.register_buffer("body_rot", tgeo.quat_wxyz_to_matrix(f(tree.body_quat)))
         self.register_buffer("joint_axis", f(tree.joint_axis))
         self.register_buffer("joint_anchor", f(tree.joint_anchor))
         self.register_buffer("joint_ref", f(tree.joint_ref))
@@ -66,7 +53,7 @@ class TorchFK(torch.nn.Module):
         rot[0] = eye.expand(*root_pos.shape[:-1], 3, 3)
         for b in range(1, tree.nbody):
             if b == tree.root_body:
-                pos[b], rot[b] = root_pos, quat_to_mat_torch(root_quat_wxyz)
+                pos[b], rot[b] = root_pos, tgeo.quat_wxyz_to_matrix(root_quat_wxyz)
                 continue
             p = int(tree.parent[b])
             xpos = pos[p] + (rot[p] @ self.body_pos[b].unsqueeze(-1)).squeeze(-1)

@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 
 from adamorph.robots.kinematics import forward_kinematics_full
-from adamorph.robots.rotations import mat_to_quat, quat_to_mat, rotation_between
+from adamorph import geometry as geo
 from adamorph.robots.tree import KinematicTree
 
 _CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
@@ -32,7 +32,7 @@ def geom_corners(model: mujoco.MjModel, tree: KinematicTree, body_ids: np.ndarra
     if geoms.size == 0:
         return np.zeros((0, 3))
     body = model.geom_bodyid[geoms]
-    geom_rot = rot[body] @ quat_to_mat(model.geom_quat[geoms])
+    geom_rot = rot[body] @ geo.quat_wxyz_to_matrix(model.geom_quat[geoms])
     geom_pos = pos[body] + np.einsum("gij,gj->gi", rot[body], model.geom_pos[geoms])
     aabb = model.geom_aabb[geoms]  # centre (3) + half sizes (3), geom frame
     local = aabb[:, None, :3] + _CORNERS[None] * aabb[:, None, 3:]
@@ -90,7 +90,7 @@ def rest_offset(body_rot_world: np.ndarray, facing: np.ndarray, align: np.ndarra
     forward, left, up = facing.T
     smpl_in_world = np.stack([left, up, forward], axis=1)
     body = body_rot_world if align is None else align @ body_rot_world
-    return mat_to_quat(smpl_in_world.T @ body)
+    return geo.canonical_quat_wxyz(geo.matrix_to_quat_wxyz(smpl_in_world.T @ body))
 
 
 def arm_alignment(start: np.ndarray, end: np.ndarray, target_dir: np.ndarray) -> np.ndarray:
@@ -98,4 +98,4 @@ def arm_alignment(start: np.ndarray, end: np.ndarray, target_dir: np.ndarray) ->
     seg = end - start
     if np.linalg.norm(seg) < 1e-3:
         return np.eye(3)
-    return rotation_between(seg, target_dir)
+    return geo.rotation_between(seg, target_dir)
