@@ -93,4 +93,7 @@ def ik(source: Path, robot_names: tuple[str, ...], output: Path | None, h5_path:
         write_retarget_mcap(output, clip, features, joints, trajectories, {n: get_robot(n) for n in names},
                             {**attrs, "fps": f"{clip.fps:g}", "body_model": clip.body_model})
         click.echo(f"wrote {output}")
-    print_metrics(Console(), table, f"{clip.name}: {clip.num_frames} frames at {clip.fps:g} fps")
+    out = Console()
+    if not out.is_terminal:  # pipes and CI logs: wide enough that no column is cut
+        out = Console(width=170)
+    print_metrics(out, table, f"{clip.name}: {clip.num_frames} frames at {clip.fps:g} fps")

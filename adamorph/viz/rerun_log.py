@@ -40,12 +40,13 @@ from adamorph.viz.scene import Scene, ViewInputError
 
 LAYOUTS = ("grid", "overlay")
 GRID_SPACING_M = 1.4
-PALETTE = [  # distinguishable series colours (Tableau-like)
-    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
-    (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207), (174, 199, 232), (255, 187, 120),
+PALETTE = [  # distinguishable series colours, none of them the human's orange
+    (31, 119, 180), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75), (227, 119, 194),
+    (127, 127, 127), (188, 189, 34), (23, 190, 207), (174, 199, 232), (152, 223, 138), (197, 176, 213),
 ]  # fmt: skip
 HUMAN_COLOR = (255, 128, 0)  # skeleton: orange, unlike any robot
 APP_ID = "adamorph"
+FOCUS_ENTITY = "/world/focus"  # an invisible point on the subject's path, tracked by the 3-D view's eye
 
 
 @dataclass
@@ -62,11 +63,37 @@ def entity_part(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_\-]", "_", name) or "_"
 
 
-def grid_offsets(count: int, spacing: float = GRID_SPACING_M) -> np.ndarray:
-    """(count, 3) cell centres of a near-square grid in the ground plane, row-major along -y then +x."""
+def grid_offsets(count: int, spacing: float = GRID_SPACING_M, forward: np.ndarray = np.array([1.0, 0.0, 0.0])
+                 ) -> np.ndarray:
+    """(count, 3) cell centres of a near-square grid in the ground plane: rows run to the subject's
+    right, later rows stand behind (``forward`` is the subject's facing direction)."""
+    forward = np.array([forward[0], forward[1], 0.0])
+    forward = forward / np.linalg.norm(forward) if np.linalg.norm(forward) > 1e-9 else np.array([1.0, 0.0, 0.0])
+    right = np.cross(forward, [0.0, 0.0, 1.0])
     cols = max(1, math.ceil(math.sqrt(count)))
     index = np.arange(count)
-    return np.stack([(index // cols) * spacing, -(index % cols) * spacing, np.zeros(count)], axis=-1)
+    return (index % cols)[:, None] * spacing * right - (index // cols)[:, None] * spacing * forward
+
+
+def facing(scene: Scene) -> np.ndarray:
+    """The subject's facing direction at frame 0 (world): SMPL's body axes are x = left, y = up,
+    z = forward, so forward = (left hip - right hip) x up. Without a human: the first robot's root x."""
+    if scene.joint_positions is not None and scene.num_frames:
+        names = list(scene.joint_names)
+        left = scene.joint_positions[0, names.index("left_hip")] - scene.joint_positions[0, names.index("right_hip")]
+        return np.cross(left, [0.0, 0.0, 1.0])
+    for traj in scene.trajectories.values():
+        return geo.quat_wxyz_to_matrix(traj.root_quat_wxyz[0])[:, 0]
+    return np.array([1.0, 0.0, 0.0])
+
+
+def _focus_path(scene: Scene) -> np.ndarray | None:
+    """(T, 3) horizontal path the camera follows: the human root, else the first robot's."""
+    if scene.joint_positions is not None:
+        return scene.joint_positions[:, 0]
+    for traj in scene.trajectories.values():
+        return traj.root_pos
+    return None
 
 
 def _times(frames: np.ndarray, fps: float) -> list[rr.TimeColumn]:
@@ -132,8 +159,27 @@ def metrics_markdown(metrics: dict[str, dict], robots: list[str]) -> str:
     return "\n".join(lines)
 
 
-def blueprint(scene: Scene, robots: list[str], has_metrics: bool) -> rrb.Blueprint:
+def camera_setup(scene: Scene, robots: list[str], layout: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(grid cell offsets, eye position, look target) at frame 0 for this scene and layout."""
+    forward = facing(scene)
+    forward = np.array([forward[0], forward[1], 0.0])
+    norm = np.linalg.norm(forward)
+    forward = forward / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
+    count = int(scene.joint_positions is not None) + len(robots)
+    cells = grid_offsets(count, forward=forward) if layout == "grid" else np.zeros((max(count, 1), 3))
+    path = _focus_path(scene)
+    start = np.zeros(3) if path is None or not len(path) else np.array([path[0, 0], path[0, 1], 0.0])
+    center = start + cells.mean(axis=0) + [0.0, 0.0, 0.8]
+    extent = float(np.ptp(cells, axis=0).max()) if len(cells) > 1 else 0.0
+    distance = 3.0 + 1.3 * extent
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    eye = center + distance * (0.85 * forward + 0.35 * right) + [0.0, 0.0, 0.35 * distance]
+    return cells, eye, center
+
+
+def blueprint(scene: Scene, robots: list[str], has_metrics: bool, layout: str = "grid") -> rrb.Blueprint:
     title = " / ".join(x for x in (scene.subject, scene.name) if x) or scene.source.name
+    _, eye, target = camera_setup(scene, robots, layout)
     side = [
         rrb.TimeSeriesView(name="root speed (m/s)", origin="/plots/root_speed"),
         rrb.TimeSeriesView(name="activity (rad/s)", origin="/plots/activity"),
@@ -144,7 +190,9 @@ def blueprint(scene: Scene, robots: list[str], has_metrics: bool) -> rrb.Bluepri
         side.append(rrb.TextDocumentView(name="metrics", origin="/metrics"))
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(name=title, origin="/world", line_grid=rrb.LineGrid3D(visible=True)),
+            rrb.Spatial3DView(name=title, origin="/world", line_grid=rrb.LineGrid3D(visible=True),
+                              eye_controls=rrb.EyeControls3D(position=eye, look_target=target, eye_up=[0, 0, 1],
+                                                             tracking_entity=FOCUS_ENTITY)),
             rrb.Vertical(*side),
             column_shares=[3, 2],
         ),
@@ -165,7 +213,13 @@ def log_scene(rec: rr.RecordingStream, scene: Scene, robots: list[str], layout: 
     frames = np.arange(scene.num_frames)
     times = _times(frames, scene.fps)
     has_human = scene.joint_positions is not None
-    cells = grid_offsets(int(has_human) + len(robots)) if layout == "grid" else np.zeros((1 + len(robots), 3))
+    cells, _, target = camera_setup(scene, robots, layout)
+    path = _focus_path(scene)
+    if path is not None and len(path):
+        moved = np.c_[path[:, :2] - path[0, :2], np.zeros(len(path))]  # the camera follows the root, level
+        rec.log(FOCUS_ENTITY, rr.Points3D([[0.0, 0.0, 0.0]], radii=0.001, colors=[(0, 0, 0, 0)]), static=True)
+        _send_transforms(rec, FOCUS_ENTITY, _times(np.arange(len(path)), scene.fps), target + moved,
+                         np.tile([0.0, 0.0, 0.0, 1.0], (len(path), 1)))
     rec.send_recording_name(" / ".join(x for x in (scene.subject, scene.name) if x) or scene.source.stem)
     rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     label = ", ".join(x for x in (f"subject: {scene.subject}" if scene.subject else "", f"clip: {scene.name}") if x)

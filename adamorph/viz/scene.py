@@ -1,8 +1,8 @@
 """What the viewer and the renderer show, read from any adamorph output file.
 
 * ``.mcap``: the human clip (``convert``) plus any robot trajectories (``ik``'s MCAP, read by
-  ``adamorph.io.mcap_robots.read_retarget_mcap`` when that module is present); per-robot metrics
-  from the metadata record named ``metrics`` (JSON).
+  ``adamorph.io.mcap_robots.read_retarget_mcap``); per-robot metrics from the ``metrics_json``
+  key of the provenance record (what `adamorph ik` writes) or a metadata record named ``metrics``.
 * ``.h5`` / ``.hdf5``: robot trajectories plus the human joint positions and root (``read_robot_h5``);
   per-robot metrics from the root attribute ``metrics_json``. The HDF5 file stores no local joint
   rotations, so the human is drawn as a skeleton only and has no activity curve.
@@ -91,19 +91,14 @@ def _scene_from_clip(path: Path, clip: HumanClip, joints: np.ndarray, trajectori
 
 
 def load_mcap(path: Path) -> Scene:
-    try:
-        from adamorph.io.mcap_robots import read_retarget_mcap  # noqa: PLC0415 - optional module
-    except ImportError:
-        read_retarget_mcap = None
-    if read_retarget_mcap is not None:
-        clip, _, joints, trajectories, _ = read_retarget_mcap(path)
-    else:
-        from adamorph.io.mcap_human import read_human_mcap  # noqa: PLC0415
+    from adamorph.io.mcap_robots import read_retarget_mcap  # noqa: PLC0415 - mujoco-heavy import
 
-        clip, _, joints, _ = read_human_mcap(path)
-        trajectories = {}
+    clip, _, joints, trajectories, metadata = read_retarget_mcap(path)
     scene = _scene_from_clip(path, clip, joints, trajectories)
+    # `adamorph ik` stores the table in its provenance record; a "metrics" record is also read.
     scene.metrics = _mcap_metrics(path)
+    if METRICS_ATTR in metadata:
+        scene.metrics.update(_parse_metrics({METRICS_ATTR: metadata[METRICS_ATTR]}, str(path)))
     return scene
 
 

@@ -39,7 +39,7 @@ def save_rrd(scene: Scene, output: str | Path, robots: list[str], layout: str = 
     refuse_overwriting_inputs(output, [scene.source])
     with atomic_path(output) as temp:
         rec = new_recording(scene)
-        bp = blueprint(scene, robots, bool(scene.metrics))
+        bp = blueprint(scene, robots, bool(scene.metrics), layout)
         rec.save(temp, default_blueprint=bp)
         stats = log_scene(rec, scene, robots, layout, human_surface)
         rec.flush(timeout_sec=600.0)
@@ -59,7 +59,7 @@ def serve_web(scene: Scene, robots: list[str], layout: str = "grid", web_port: i
     Returns the stream (keep it alive: dropping it stops the gRPC server), the viewer URL, and stats.
     """
     rec = new_recording(scene)
-    bp = blueprint(scene, robots, bool(scene.metrics))
+    bp = blueprint(scene, robots, bool(scene.metrics), layout)
     grpc_uri = rec.serve_grpc(grpc_port=grpc_port, default_blueprint=bp, server_memory_limit=memory_limit)
     rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=grpc_uri)
     stats = log_scene(rec, scene, robots, layout, human_surface)
@@ -70,7 +70,7 @@ def serve_web(scene: Scene, robots: list[str], layout: str = "grid", web_port: i
 def spawn_viewer(scene: Scene, robots: list[str], layout: str = "grid", human_surface: bool = True) -> LogStats:
     """Start (or reuse) the desktop viewer and stream the scene to it."""
     rec = new_recording(scene)
-    rec.spawn(default_blueprint=blueprint(scene, robots, bool(scene.metrics)))
+    rec.spawn(default_blueprint=blueprint(scene, robots, bool(scene.metrics), layout))
     stats = log_scene(rec, scene, robots, layout, human_surface)
     rec.flush(timeout_sec=600.0)
     return stats
