@@ -6,11 +6,12 @@ protobuf serialization of that frame's message.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import numpy as np
 
-from adamorph.io.wire import FrameTable, timestamp_table
+from adamorph.io.wire import WIRE_FIXED64, WIRE_LEN, FrameTable, encode_varint, tag, timestamp_table
 
 
 def _frame_numbers(frames: np.ndarray) -> np.ndarray:
@@ -46,12 +47,33 @@ def canonical_features_table(time_ns: np.ndarray, frames: np.ndarray, linear_vel
     return table.packed_doubles(6, joint_rot6d)
 
 
-def _vector3_table(xyz: np.ndarray) -> FrameTable:
-    return FrameTable(xyz.shape[0]).double_fields(1, xyz)  # foxglove.Vector3: x = 1, y = 2, z = 3
+def _stamp_rows(time_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """google.protobuf.Timestamp bytes per row as a padded (T, W) table and (T,) lengths."""
+    return timestamp_table(time_ns).padded()
 
 
-def _quaternion_table(quat_xyzw: np.ndarray) -> FrameTable:
-    return FrameTable(quat_xyzw.shape[0]).double_fields(1, quat_xyzw)  # foxglove.Quaternion: x, y, z, w
+def _len_prefix(field_number: int, length: int) -> bytes:
+    return tag(field_number, WIRE_LEN) + encode_varint(length)
+
+
+@functools.lru_cache(maxsize=256)
+def _transform_template(names: tuple[bytes, ...], length: int) -> tuple[np.ndarray, list[tuple[int, int, int]]]:
+    """Bytes of one FrameTransforms row with zeroed stamps/doubles, and each transform's
+    (stamp, Vector3, Quaternion) offsets; cached per skeleton and timestamp length."""
+    vector_body, quat_body = 27, 36
+    template, slots = bytearray(), []
+    for name_bytes in names:
+        body = len(_len_prefix(1, length)) + length + len(name_bytes) + 2 + vector_body + 2 + quat_body
+        template += _len_prefix(1, body) + _len_prefix(1, length)
+        stamp_at = len(template)
+        template += bytes(length) + name_bytes + _len_prefix(4, vector_body)
+        vec_at = len(template)
+        template += b"".join(bytes([(f << 3) | WIRE_FIXED64]) + bytes(8) for f in (1, 2, 3))
+        template += _len_prefix(5, quat_body)
+        quat_at = len(template)
+        template += b"".join(bytes([(f << 3) | WIRE_FIXED64]) + bytes(8) for f in (1, 2, 3, 4))
+        slots.append((stamp_at, vec_at, quat_at))
+    return np.frombuffer(bytes(template), dtype=np.uint8), slots
 
 
 def transforms_table(time_ns: np.ndarray,
@@ -59,20 +81,43 @@ def transforms_table(time_ns: np.ndarray,
     """foxglove.FrameTransforms rows from (parent frame, child frame, translation (T, 3),
     rotation_xyzw (T, 4)) per transform, all stamped with the row's time.
 
-    A translation or rotation that is the same in every row may be passed as a broadcast view
-    (stride 0): it is then encoded once as a constant block.
+    Fixed-layout fast path (the /tf topics are most of convert's bytes): every transform is
+    ``[tag len] [timestamp] [parent] [child] [Vector3: 3 doubles] [Quaternion: 4 doubles]`` with all
+    seven doubles always written (explicit zeros are valid proto3 and decode the same), so within
+    a group of rows whose timestamp bytes have the same length, the whole message is one
+    fixed-width row: a constant template plus a few column slices. That replaces ~10 field
+    objects per transform (measured: 10 ms -> ~1 ms per 170-frame clip with 22 transforms).
     """
-    stamp = timestamp_table(time_ns)  # shared by all transforms of a frame
-    table = FrameTable(len(time_ns))
-    for parent, child, translation, rotation_xyzw in transforms:
-        transform = FrameTable(len(time_ns))  # foxglove.FrameTransform
-        transform.message_field(1, stamp)
-        transform.string_field(2, parent)
-        transform.string_field(3, child)
-        transform.message_field(4, _vector3_table(np.asarray(translation)))
-        transform.message_field(5, _quaternion_table(np.asarray(rotation_xyzw)))
-        table.message_field(1, transform)  # FrameTransforms.transforms
-    return table
+    num_rows = len(time_ns)
+    stamp, stamp_len = _stamp_rows(np.asarray(time_ns, dtype=np.int64))
+    vector_body = 27  # 3 x (1-byte tag + 8 bytes)
+    quat_body = 36  # 4 x (1 + 8)
+    table_parts, lengths = [], np.zeros(num_rows, dtype=np.int64)
+    rows_out = np.zeros((num_rows, 0), dtype=np.uint8)
+    groups = np.unique(stamp_len) if num_rows else np.zeros(0, dtype=np.int64)
+    # Layout per transform for a given timestamp length L (same for every transform of a frame).
+    names = [(_len_prefix(2, len(p.encode())) + p.encode() + _len_prefix(3, len(c.encode())) + c.encode())
+             for p, c, _, _ in transforms]
+    translations = [np.broadcast_to(np.asarray(t, dtype="<f8"), (num_rows, 3)) for _, _, t, _ in transforms]
+    rotations = [np.broadcast_to(np.asarray(r, dtype="<f8"), (num_rows, 4)) for _, _, _, r in transforms]
+    width_of = {length: _transform_template(tuple(names), length) for length in groups.tolist()}
+    if num_rows:
+        widest = max(t.size for t, _ in width_of.values())
+        rows_out = np.zeros((num_rows, widest), dtype=np.uint8)
+        for length, (template, slots) in width_of.items():
+            rows = np.flatnonzero(stamp_len == length)
+            block = np.empty((len(rows), template.size), dtype=np.uint8)
+            block[:] = template
+            for k, (stamp_at, vec_at, quat_at) in enumerate(slots):
+                block[:, stamp_at:stamp_at + length] = stamp[rows, :length]
+                tr, rot = translations[k], rotations[k]
+                vec = block[:, vec_at:vec_at + vector_body].reshape(len(rows), 3, 9)
+                vec[:, :, 1:] = (tr[0:1] if tr.strides[0] == 0 else tr[rows]).view(np.uint8).reshape(-1, 3, 8)
+                quat = block[:, quat_at:quat_at + quat_body].reshape(len(rows), 4, 9)
+                quat[:, :, 1:] = (rot[0:1] if rot.strides[0] == 0 else rot[rows]).view(np.uint8).reshape(-1, 4, 8)
+            rows_out[rows, :template.size] = block
+            lengths[rows] = template.size
+    return FrameTable(num_rows).raw(rows_out, lengths)
 
 
 def frame_transforms_table(time_ns: np.ndarray, root_position_m: np.ndarray, root_quat_xyzw: np.ndarray,

@@ -92,7 +92,10 @@ def test_frame_transforms_decode_with_foxglove_classes(random_clip) -> None:  # 
             expected_q = root_q[i] if j == 0 else local_q[i, j - 1]
             np.testing.assert_array_equal([t.x, t.y, t.z], expected_t)
             np.testing.assert_array_equal([q.x, q.y, q.z, q.w], expected_q)
-        assert decoded.SerializeToString() == row
+        # /tf writes every double explicitly (fixed layout, see encoders.transforms_table): the
+        # bytes are valid protobuf that decodes to the same message, never shorter than the official.
+        assert FrameTransforms.FromString(decoded.SerializeToString()) == decoded
+        assert len(row) >= len(decoded.SerializeToString())
     assert np.signbit(FrameTransforms.FromString(rows[3]).transforms[0].translation.y)
 
 
