@@ -17,8 +17,6 @@ from __future__ import annotations
 
 from adamorph.errors import InputError
 
-import zipfile
-import zlib
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +27,7 @@ from adamorph.motion.skeleton import BodyModel
 
 RATE_KEYS = ("mocap_framerate", "mocap_frame_rate", "frame_rate", "fps")
 MAX_FPS = 10_000.0  # motion capture runs at 30-1000 Hz; a larger rate is a corrupt field
+MIN_FPS = 0.1  # as BVH's longest Frame Time (10 s); slower "rates" would resample to absurd lengths
 
 
 class AMASSError(InputError):
@@ -54,10 +53,13 @@ def is_amass_npz(path: Path) -> bool:
 def _array(data: np.lib.npyio.NpzFile, key: str, path: Path) -> np.ndarray:
     try:
         value = data[key]
-    except ValueError:
-        raise AMASSError(f"{path}: key {key!r} holds Python objects (refused: npz is read with allow_pickle=False)") from None
-    except (zipfile.BadZipFile, OSError, EOFError, zlib.error) as exc:
+    except ValueError as exc:
+        if "pickle" in str(exc):
+            raise AMASSError(f"{path}: key {key!r} holds Python objects "
+                             f"(refused: npz is read with allow_pickle=False)") from None
         raise AMASSError(f"{path}: key {key!r} is unreadable ({exc})") from None
+    except Exception as exc:  # noqa: BLE001 - numpy's header parser and zipfile raise many types
+        raise AMASSError(f"{path}: key {key!r} is unreadable ({type(exc).__name__}: {exc})") from None
     if not isinstance(value, np.ndarray):  # NpzFile hands back raw bytes for a non-.npy member
         raise AMASSError(f"{path}: key {key!r} is not a numpy array (corrupt or hand-made npz)")
     if value.dtype.kind in "OV":
@@ -97,7 +99,7 @@ def read_amass(path: str | Path, body: BodyModel, source_fps: float | None = Non
     path = Path(path)
     try:
         data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+    except Exception as exc:  # noqa: BLE001 - any failure to open untrusted bytes is "not an npz"
         reason = "empty file" if path.exists() and path.stat().st_size == 0 else f"not a readable npz ({exc})"
         raise AMASSError(f"{path}: {reason}") from None
     if not isinstance(data, np.lib.npyio.NpzFile):
@@ -121,6 +123,8 @@ def read_amass(path: str | Path, body: BodyModel, source_fps: float | None = Non
             fmt = {72: "amass-smpl", 156: "amass-smplh", 165: "amass-smplx"}[poses.shape[1]]
             root, body_pose = poses[:, :3], poses[:, 3:66]
         trans = _float(data, "trans", path, (3,))
+        if body_pose.shape[0] != root.shape[0]:
+            raise AMASSError(f"{path}: 'pose_body' has {body_pose.shape[0]} frames but 'root_orient' has {root.shape[0]}")
         if trans.shape[0] != root.shape[0]:
             raise AMASSError(f"{path}: 'trans' has {trans.shape[0]} frames but the poses have {root.shape[0]}")
         if root.shape[0] == 0:
@@ -137,8 +141,8 @@ def read_amass(path: str | Path, body: BodyModel, source_fps: float | None = Non
             fps = float(source_fps)
         else:
             raise AMASSError(f"{path}: no frame rate key ({', '.join(RATE_KEYS)}); pass --source-fps")
-        if not np.isfinite(fps) or fps <= 0 or fps > MAX_FPS:
-            raise AMASSError(f"{path}: frame rate {fps} is not a positive rate up to {MAX_FPS:g} Hz")
+        if not np.isfinite(fps) or fps < MIN_FPS or fps > MAX_FPS:
+            raise AMASSError(f"{path}: frame rate {fps:g} is not a positive capture rate ({MIN_FPS:g} to {MAX_FPS:g} Hz)")
     num_frames = root.shape[0]
     rest_offsets = body.rest_offsets(betas)
     return HumanClip(

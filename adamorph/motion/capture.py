@@ -107,12 +107,17 @@ class CaptureAligner:
         return local
 
     def _nearest_mapped_descendants(self, joint: int) -> list[list[int]]:
-        """Paths (capture joints after ``joint`` down to a mapped one) to nearest mapped descendants."""
+        """Paths (capture joints after ``joint`` down to a mapped one) to nearest mapped descendants.
+
+        A mapped joint at zero offset from ``joint`` (CMU's LowerBack on Hips, its Neck and
+        shoulders on Spine1) gives no bone direction, so the path goes on through it to the next
+        mapped joints that do; without this CMU's pelvis is fitted to the two hips alone.
+        """
         skel = self.motion.skeleton
         paths, stack = [], [[c] for c in skel.children(joint)]
         while stack:
             path = stack.pop()
-            if path[-1] in self.smpl_of:
+            if path[-1] in self.smpl_of and np.abs(skel.offsets[path]).max() > 1e-9:
                 paths.append(path)
             else:
                 stack.extend(path + [c] for c in skel.children(path[-1]))
@@ -198,10 +203,13 @@ def _fitted_alignment(aligner: CaptureAligner, body: BodyModel, scale: float, wo
     if betas is None:
         tpose = aligner.tpose_orientations(body.rest_joints(np.zeros(body.num_betas)), world)
         tpose_pos = aligner.tpose_positions(tpose) * scale
+        # A mapped joint at zero offset from its parent is a placeholder at the parent's place, not
+        # at its anatomical one (CMU's Neck sits on Spine1, mid-chest): its distances would bias betas.
+        placed = {j for j, c in cap.items() if skel.parents[c] < 0 or np.abs(skel.offsets[c]).max() > 1e-9}
         distances = {
             (JOINT_INDEX[a], JOINT_INDEX[b]): float(np.linalg.norm(
                 tpose_pos[cap[JOINT_INDEX[a]]] - tpose_pos[cap[JOINT_INDEX[b]]]))
-            for a, b in SHAPE_PAIRS if JOINT_INDEX[a] in cap and JOINT_INDEX[b] in cap
+            for a, b in SHAPE_PAIRS if JOINT_INDEX[a] in placed and JOINT_INDEX[b] in placed
         }
         betas = fit_betas(body, distances)
     betas = np.asarray(betas, dtype=np.float64)
@@ -210,6 +218,19 @@ def _fitted_alignment(aligner: CaptureAligner, body: BodyModel, scale: float, wo
         _ALIGNMENT_CACHE.pop(next(iter(_ALIGNMENT_CACHE)))
     _ALIGNMENT_CACHE[key] = result
     return result
+
+
+MAX_BONE_M = 10.0  # one bone of a human skeleton, generously; beyond this the units or OFFSETs are wrong
+
+
+def _check_bone_lengths(motion: BVHMotion, scale: float) -> None:
+    """Refuse a rest skeleton no body can be fitted to (the fit would overflow, not fail)."""
+    skel = motion.skeleton
+    bones = [j for j, parent in enumerate(skel.parents) if parent >= 0]
+    longest = float(np.abs(skel.offsets[bones]).max()) * scale if bones else 0.0
+    if not np.isfinite(longest) or longest > MAX_BONE_M:
+        raise CaptureError(f"{motion.path}: a bone of the skeleton is {longest:.3g} m long, not a human "
+                           f"(corrupt OFFSET, or wrong --units?)")
 
 
 def bvh_to_clip(
@@ -225,6 +246,7 @@ def bvh_to_clip(
     scale = metres_per_unit or joint_map.metres_per_unit
     if scale is None:
         raise CaptureError(f"{motion.path}: file units unknown (joint map {joint_map.name!r} has no 'units'); pass --units")
+    _check_bone_lengths(motion, scale)
     capture_rot, capture_pos = motion.forward_kinematics()
     cap = aligner.capture_of
     feet = [cap[JOINT_INDEX[n]] for n in FOOT_JOINTS if JOINT_INDEX[n] in cap]

@@ -19,6 +19,7 @@ from adamorph.motion.skeleton import BodyModel, load_embedded_body_model, load_s
 
 MOTION_SUFFIXES = (".bvh", ".npz")
 DEFAULT_FPS = 30.0  # the paper's control rate
+MAX_OUTPUT_FPS = 1000.0  # resampling a clip far above any capture rate only exhausts memory
 MAX_ROOT_DISTANCE_M = 1e4  # a capture volume is metres wide; beyond 10 km the units or file are wrong
 MAX_STATURE_M = 10.0  # the fitted body: beyond this the shape parameters are corrupt
 
@@ -68,8 +69,9 @@ def load_motion(path: str | Path, options: LoadOptions = LoadOptions()) -> Human
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file")
-    if not (np.isfinite(options.fps) and options.fps > 0):
-        raise InputError(f"{path}: output frame rate {options.fps} is not positive (--fps)")
+    if not (np.isfinite(options.fps) and 0 < options.fps <= MAX_OUTPUT_FPS):
+        raise InputError(f"{path}: output frame rate {options.fps:g} is not between 0 and "
+                         f"{MAX_OUTPUT_FPS:g} Hz (--fps)")
     suffix = path.suffix.lower()
     if suffix == ".bvh":
         motion = read_bvh(path)

@@ -120,9 +120,15 @@ def load_smplx_body_model(model_dir: Path, model_type: str, gender: str, num_bet
     model_dir = Path(model_dir)
     if not model_dir.exists():
         raise BodyModelError(f"{model_dir}: body model directory does not exist")
+    kwargs = {"gender": gender or "neutral", "num_betas": num_betas, "use_pca": False}
+    model_class = {"smpl": "SMPL", "smplh": "SMPLH", "smplx": "SMPLX"}.get(model_type)
     try:
-        model = smplx.create(str(model_dir), model_type=model_type, gender=gender or "neutral",
-                             num_betas=num_betas, use_pca=False)
+        if model_class is not None and not (model_dir / model_type).is_dir():
+            # The model-type folder itself (``--body-model-dir ~/models/smplx``, as the README
+            # shows); smplx.create only takes its parent and would look in ~/models/smplx/smplx.
+            model = getattr(smplx, model_class)(model_path=str(model_dir), **kwargs)
+        else:
+            model = smplx.create(str(model_dir), model_type=model_type, **kwargs)
     except Exception as exc:  # smplx raises assorted errors for missing/odd files
         raise BodyModelError(f"{model_dir}: cannot load {model_type} ({gender}) model: {exc}") from exc
     with torch.no_grad():
