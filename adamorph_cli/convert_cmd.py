@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import click
@@ -10,7 +11,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from adamorph.convert import convert_files
 from adamorph.errors import InputError
-from adamorph.motion.load import DEFAULT_FPS, LoadOptions, find_motion_files
+from adamorph.motion.load import DEFAULT_FPS, MAX_OUTPUT_FPS, LoadOptions, find_motion_files
 
 
 @click.command()
@@ -40,8 +41,8 @@ def convert(inputs: tuple[Path, ...], output: Path, fps: float, joint_map: Path 
       adamorph convert ~/amass/CMU/ -o out/cmu --fps 30
       adamorph convert take.bvh -o take.mcap --joint-map my_rig.toml --units cm
     """
-    if fps <= 0:
-        raise InputError(f"--fps: frame rate must be positive, got {fps}")
+    if not 0 < fps <= MAX_OUTPUT_FPS:  # also refuses nan
+        raise InputError(f"--fps: frame rate must be between 0 and {MAX_OUTPUT_FPS:g} Hz, got {fps:g}")
     for item in inputs:
         if not item.exists():
             raise InputError(f"{item}: no such file or directory")
@@ -52,10 +53,14 @@ def convert(inputs: tuple[Path, ...], output: Path, fps: float, joint_map: Path 
     if single_file and len(sources) != 1:
         raise InputError(f"{output}: a .mcap output takes exactly one input file, got {len(sources)}")
     output_dir = output.parent if single_file else output
+    created_dir = False
     if not output_dir.exists():
         if single_file:
             raise InputError(f"{output_dir}: output directory does not exist")
         output_dir.mkdir(parents=True)
+        created_dir = True
+    elif not output_dir.is_dir():
+        raise InputError(f"{output_dir}: output is a file, not a directory (give a folder, or a .mcap name)")
     options = LoadOptions(fps=fps, joint_map=str(joint_map) if joint_map else None, units=units,
                           up_axis=up_axis, body_model_dir=str(body_model_dir) if body_model_dir else None,
                           source_fps=source_fps)
@@ -69,7 +74,11 @@ def convert(inputs: tuple[Path, ...], output: Path, fps: float, joint_map: Path 
     for source, target, frames in report.converted:
         click.echo(f"{source} -> {target} ({frames} frames at {fps:g} fps)")
     if report.failed:
+        if created_dir and not report.converted:
+            with contextlib.suppress(OSError):
+                output_dir.rmdir()  # leave nothing behind when nothing was converted
         for _, reason in report.failed:
             click.echo(f"adamorph: error: {reason}", err=True)
-        click.echo(f"{len(report.converted)} converted, {len(report.failed)} failed", err=True)
+        if len(sources) > 1:
+            click.echo(f"{len(report.converted)} converted, {len(report.failed)} failed", err=True)
         raise SystemExit(2)

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from adamorph import __version__
-from adamorph.errors import InputError
+from adamorph.errors import InputError, describe_os_error
 
 
 class AdamorphGroup(click.Group):
@@ -20,8 +20,13 @@ class AdamorphGroup(click.Group):
         except (InputError, OSError) as exc:
             if ctx.obj and ctx.obj.get("debug"):
                 raise
-            message = str(exc) if isinstance(exc, InputError) else f"{exc.filename or ''}: {exc.strerror or exc}"
+            message = str(exc) if isinstance(exc, InputError) else describe_os_error(exc)
             click.echo(f"adamorph: error: {message}", err=True)
+            ctx.exit(2)
+        except click.BadParameter as exc:  # a value the user gave (a file where a folder goes, ...)
+            if isinstance(exc, click.MissingParameter) or (ctx.obj and ctx.obj.get("debug")):
+                raise  # a missing argument keeps click's usage text
+            click.echo(f"adamorph: error: {' '.join(exc.format_message().split())}", err=True)
             ctx.exit(2)
 
 
@@ -42,12 +47,16 @@ def cli(ctx: click.Context, debug: bool) -> None:
 
 
 def _register() -> None:
-    from adamorph_cli import convert_cmd, ik_cmd, info_cmd, robots_cmd  # noqa: PLC0415 - avoid import cycles
+    from adamorph_cli import (  # noqa: PLC0415 - avoid import cycles
+        convert_cmd, ik_cmd, info_cmd, render_cmd, robots_cmd, view_cmd,
+    )
 
     cli.add_command(convert_cmd.convert)
     cli.add_command(info_cmd.info)
     cli.add_command(ik_cmd.ik)
     cli.add_command(robots_cmd.robots)
+    cli.add_command(view_cmd.view)
+    cli.add_command(render_cmd.render)
 
 
 _register()

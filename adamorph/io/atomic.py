@@ -40,13 +40,12 @@ def atomic_output(path: str | os.PathLike, durable: bool = True) -> Iterator[Bin
     """
     target = Path(path)
     temp_name = target.parent / f".{target.name}.{secrets.token_hex(6)}.tmp"
-    # os.open with 0o666 lets the umask decide the final permissions, as for a plain open().
+    fd = handle = None
+    # The temp file is created inside the try: a Ctrl-C landing right after os.open still removes it.
     try:
+        # os.open with 0o666 lets the umask decide the final permissions, as for a plain open().
         fd = os.open(temp_name, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
-    except OSError as exc:  # report the file the user named, not our temp name
-        raise _renamed(exc, temp_name, target) from None
-    handle = os.fdopen(fd, "wb")
-    try:
+        handle = os.fdopen(fd, "wb")
         yield handle  # type: ignore[misc]
         handle.flush()
         if durable:
@@ -55,9 +54,13 @@ def atomic_output(path: str | os.PathLike, durable: bool = True) -> Iterator[Bin
         os.replace(temp_name, target)
     except BaseException as exc:
         with contextlib.suppress(OSError):  # closing flushes, which fails again on a full disk
-            handle.close()
-        with contextlib.suppress(OSError):  # gone, or a read-only folder
-            os.unlink(temp_name)
+            if handle is not None:
+                handle.close()
+            elif fd is not None:
+                os.close(fd)
+        if fd is not None:  # (if os.open itself failed there is no temp file, maybe someone else's)
+            with contextlib.suppress(OSError):  # gone, or a read-only folder
+                os.unlink(temp_name)
         if isinstance(exc, OSError):
             raise _renamed(exc, temp_name, target) from None
         raise

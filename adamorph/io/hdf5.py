@@ -99,6 +99,23 @@ def read_robot_h5(path: str | Path) -> tuple[dict[str, RobotTrajectory], dict[st
                     joint_range=np.asarray(group.attrs["joint_range"]),
                     keypoint_error_m=group["keypoint_error_m"][()], source=str(group.attrs.get("producer", "")))
             human = {k: v[()] for k, v in h5["human"].items()} if "human" in h5 else {}
-        except (KeyError, OSError) as exc:
+        except (KeyError, OSError, TypeError, ValueError) as exc:
             raise HDF5FormatError(f"{path}: damaged robot group ({exc})") from None
+    for traj in trajectories.values():
+        _check_trajectory(path, traj)
     return trajectories, human, attrs
+
+
+def _check_trajectory(path: Path, traj: RobotTrajectory) -> None:
+    """Shapes agree with each other and with the joint names; every value is finite."""
+    frames, joints = traj.root_pos.shape[0] if traj.root_pos.ndim else -1, len(traj.joint_names)
+    expected = {"root_pos": (frames, 3), "root_quat_wxyz": (frames, 4), "dof_pos": (frames, joints)}
+    for field, shape in expected.items():
+        value = getattr(traj, field)
+        if value.shape != shape or value.dtype.kind not in "fiu":
+            raise HDF5FormatError(f"{path}: robots/{traj.robot}/{field} has shape {value.shape} "
+                                  f"({value.dtype}), expected {shape} numbers")
+        if not np.isfinite(value).all():
+            raise HDF5FormatError(f"{path}: robots/{traj.robot}/{field} contains NaN or infinite values")
+    if not (np.isfinite(traj.fps) and traj.fps > 0):
+        raise HDF5FormatError(f"{path}: robots/{traj.robot} has frame rate {traj.fps}")

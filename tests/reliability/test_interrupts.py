@@ -1,0 +1,113 @@
+"""Real processes: exit codes, no tracebacks, and Ctrl-C (SIGINT) in the middle of a write.
+
+These are the only subprocess tests (the CLI cases run in-process elsewhere): each costs ~1 s.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from reliability_helpers import ADAMORPH, DATA, ROOT, leftovers, run_subprocess, snapshot, temp_files
+
+DRIVER = Path(__file__).with_name("slow_write_driver.py")
+
+
+@pytest.mark.parametrize("command", [
+    ["convert", "{corpus}/bvh_nan_channel.bvh", "-o", "{out}/x.mcap"],
+    ["info", "{corpus}/mcap_truncated_mid_chunk.mcap"],
+    ["ik", "{corpus}/npz_object_poses.npz", "--robots", "unitree_g1", "--h5", "{out}/x.h5"],
+    ["robots", "add", "{corpus}/model_binary_garbage.xml", "--name", "probe", "--out-dir", "{out}/r"],
+])
+def test_real_process_exit_code_and_one_line(corpus, tmp_path, command):
+    directory, _ = corpus
+    args = [a.format(corpus=directory, out=tmp_path) for a in command]
+    done = run_subprocess(args)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2, done.stderr
+    assert len(lines) == 1 and lines[0].startswith("adamorph: error: " + str(directory)), lines
+    assert "Traceback" not in done.stderr and leftovers(tmp_path) == []
+
+
+def test_debug_flag_shows_the_traceback(corpus):
+    directory, _ = corpus
+    done = run_subprocess(["--debug", "info", directory / "mcap_truncated_mid_chunk.mcap"])
+    assert done.returncode != 0 and "Traceback" in done.stderr and "MCAPFormatError" in done.stderr
+
+
+def _interrupt(args: list, out: Path, marker: Path) -> subprocess.CompletedProcess:
+    """Start the stalling driver, wait until its first bytes are written, send SIGINT."""
+    process = subprocess.Popen([sys.executable, str(DRIVER), str(marker), *map(str, args)], cwd=ROOT,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 90
+        while not marker.exists():
+            assert process.poll() is None, process.communicate()
+            assert time.monotonic() < deadline, "the write never started"
+            time.sleep(0.02)
+        assert temp_files(out), "expected a partial temp file while the write stalls"
+        process.send_signal(signal.SIGINT)
+        stdout, stderr = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    return subprocess.CompletedProcess(process.args, process.returncode, stdout, stderr)
+
+
+@pytest.mark.parametrize("old", [False, True], ids=["no-old-file", "old-file"])
+@pytest.mark.parametrize("kind", ["mcap", "h5"])
+def test_sigint_mid_write_leaves_old_file_or_none(tmp_path, good_files, kind, old):
+    out = tmp_path / "out"
+    out.mkdir()
+    target = out / f"result.{kind}"
+    if old:
+        target.write_bytes(b"the previous result")
+    if kind == "mcap":
+        args = ["convert", good_files["bvh"], "-o", target]
+    else:
+        args = ["ik", good_files["mcap"], "--robots", "unitree_g1", "--h5", target, "--workers", "1"]
+    source = Path(args[1])
+    before = snapshot(source)
+    done = _interrupt(args, out, tmp_path / "marker")
+    assert done.returncode != 0
+    assert "Traceback" not in done.stderr, done.stderr
+    assert temp_files(out) == []
+    if old:
+        assert target.read_bytes() == b"the previous result"
+    else:
+        assert leftovers(out) == []
+    assert snapshot(source) == before
+
+
+def test_sigint_real_convert(tmp_path):
+    """No patching: a long clip, SIGINT as soon as its temp file appears."""
+    from adamorph.io.mcap_human import read_human_mcap
+
+    text = (DATA / "bandai_walk_normal.bvh").read_text()
+    head, _, motion = text.partition("MOTION")
+    lines = motion.strip().splitlines()
+    frames = lines[2:] * 20  # ~5,800 frames, a few seconds of work
+    source = tmp_path / "long.bvh"
+    source.write_text(f"{head}MOTION\nFrames: {len(frames)}\nFrame Time: 0.0333333\n" + "\n".join(frames) + "\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    target = out / "long.mcap"
+    command = [str(ADAMORPH)] if ADAMORPH.exists() else [sys.executable, "-m", "adamorph_cli.main"]
+    process = subprocess.Popen(command + ["convert", str(source), "-o", str(target)], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 90
+    while not temp_files(out) and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.002)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert "Traceback" not in stderr, stderr
+    assert temp_files(out) == []
+    if target.exists():  # the signal came after the rename: then the file is complete
+        assert read_human_mcap(target)[0].num_frames == len(frames)
+    else:
+        assert leftovers(out) == [] and process.returncode != 0
