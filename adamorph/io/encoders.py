@@ -1,7 +1,8 @@
 """Per-frame message tables for the project's MCAP topics (see ``wire`` for why hand-written).
 
-Each function returns a ``FrameTable`` with one row per frame whose bytes equal the official
-protobuf serialization of that frame's message.
+Each function returns a ``FrameTable`` with one row per frame that decodes, with the official
+protobuf classes, to exactly that frame's message. Rows are fixed-layout within a batch
+(padded varints, explicit zeros), so they may be a few bytes longer than ``SerializeToString``.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ def human_pose_table(time_ns: np.ndarray, frames: np.ndarray, root_position_m: n
     """adamorph.v1.HumanPose rows; arrays are (T, 3), (T, 4), (T, 21, 4), (T, 22, 3)."""
     table = FrameTable(len(time_ns))
     table.message_field(1, timestamp_table(time_ns))
-    table.varint_field(2, _frame_numbers(frames))
+    table.fixed_varint_field(2, _frame_numbers(frames))
     table.packed_doubles(3, root_position_m)
     table.packed_doubles(4, root_quat_xyzw)
     table.packed_doubles(5, local_quat_xyzw)
@@ -40,7 +41,7 @@ def canonical_features_table(time_ns: np.ndarray, frames: np.ndarray, linear_vel
     """adamorph.v1.CanonicalFeatures rows; arrays are (T, 3), (T, 3), (T, 3), (T, 21, 6)."""
     table = FrameTable(len(time_ns))
     table.message_field(1, timestamp_table(time_ns))
-    table.varint_field(2, _frame_numbers(frames))
+    table.fixed_varint_field(2, _frame_numbers(frames))
     table.packed_doubles(3, linear_velocity_mps)
     table.packed_doubles(4, angular_velocity_radps)
     table.packed_doubles(5, projected_gravity)
@@ -145,8 +146,8 @@ def robot_state_table(time_ns: np.ndarray, frames: np.ndarray, root_position_m: 
     """adamorph.v1.RobotState rows; arrays are (T, 3), (T, 4), (T, N), (T,)."""
     table = FrameTable(len(time_ns))
     table.message_field(1, timestamp_table(time_ns))
-    table.varint_field(2, _frame_numbers(frames))
+    table.fixed_varint_field(2, _frame_numbers(frames))
     table.packed_doubles(3, root_position_m)
     table.packed_doubles(4, root_quat_xyzw)
     table.packed_doubles(5, dof_pos_rad)
-    return table.double_fields(6, np.asarray(tracking_residual_m, dtype=np.float64).reshape(-1, 1))
+    return table.double_fields(6, np.asarray(tracking_residual_m, dtype=np.float64).reshape(-1, 1), always=True)

@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 
 import pytest
-from conftest import make_random_clip
+from tests.io.conftest import make_random_clip
 
 from adamorph.io import OutputPathError, atomic_output, encoders, mcap_human, refuse_overwriting_inputs
 

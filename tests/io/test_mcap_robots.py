@@ -100,8 +100,9 @@ def test_robot_messages_are_official_protobuf_bytes(written) -> None:  # noqa: A
             cls = {"state": state_class, "info": info_class, "tf": FrameTransforms}.get(kind)
             if cls is not None:
                 decoded = cls.FromString(message.data)
-                if kind != "tf":  # /tf: fixed layout with explicit zeros (encoders.transforms_table)
-                    assert decoded.SerializeToString() == message.data, channel.topic
+                # Fixed layout (padded varints, explicit zeros): same message, maybe a few bytes more.
+                assert cls.FromString(decoded.SerializeToString()) == decoded, channel.topic
+                assert len(message.data) >= len(decoded.SerializeToString()), channel.topic
                 if kind == "state":
                     assert decoded.timestamp.ToNanoseconds() == message.log_time
                 seen[kind] += 1

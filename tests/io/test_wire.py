@@ -24,13 +24,19 @@ def test_varints_match_protobuf(value: int) -> None:
     assert _rows(table) == [message.SerializeToString()]
 
 
-def test_timestamps_match_protobuf() -> None:
+def test_timestamps_decode_exactly_with_a_fixed_width() -> None:
     times = np.concatenate([frame_log_times_ns(400, 30.0), [0, 999_999_999, 10**9, 2**40]])
     rows = _rows(wire.timestamp_table(times))
+    assert len({len(row) for row in rows}) == 1  # padded varints: one row length per batch
     for time_ns, row in zip(times, rows):
-        stamp = Timestamp()
-        stamp.FromNanoseconds(int(time_ns))
-        assert row == stamp.SerializeToString()
+        assert Timestamp.FromString(row).ToNanoseconds() == int(time_ns)
+
+
+@pytest.mark.parametrize("value", [0, 1, 127, 128, 300, 2**31 - 1, 2**32 + 5, 2**63 - 1])
+def test_padded_varints_decode_to_the_value(value: int) -> None:
+    table = wire.FrameTable(2).fixed_varint_field(1, np.array([value, 2**62]))
+    for row, expected in zip(_rows(table), [value, 2**62]):
+        assert Timestamp.FromString(row).seconds == expected
 
 
 def _arrays(random_clip):  # noqa: ANN001, ANN202
@@ -52,7 +58,7 @@ def test_human_pose_bytes_and_values(random_clip) -> None:  # noqa: ANN001
         np.testing.assert_array_equal(decoded.root_quat_xyzw, root_q[i])
         np.testing.assert_array_equal(decoded.local_quat_xyzw, local_q[i].ravel())
         np.testing.assert_array_equal(decoded.joint_positions_m, joints[i].ravel())
-        assert decoded.SerializeToString() == row  # byte-identical to the official encoder
+        assert len(row) == len(rows[0])  # fixed layout within a batch (padded varints)
 
 
 def test_features_bytes_and_values(random_clip) -> None:  # noqa: ANN001
@@ -68,7 +74,7 @@ def test_features_bytes_and_values(random_clip) -> None:  # noqa: ANN001
         np.testing.assert_array_equal(decoded.angular_velocity_radps, features.angular_velocity[i])
         np.testing.assert_array_equal(decoded.projected_gravity, features.projected_gravity[i])
         np.testing.assert_array_equal(decoded.joint_rot6d, features.joint_rot6d[i].ravel())
-        assert decoded.SerializeToString() == row
+        assert len(row) == len(rows[0])
 
 
 def test_frame_transforms_decode_with_foxglove_classes(random_clip) -> None:  # noqa: ANN001
