@@ -73,3 +73,41 @@ def add(model_file: Path, name: str, out_dir: Path | None, maker: str, licence: 
         raise InputError(f"{target_dir / (name + '.toml')}: robot file exists (use --force to overwrite)")
     path = write_starter_robot_file(model_file, name, target_dir, maker=maker, licence=licence)
     click.echo(f"wrote {path} (validated); edit its [map.*] weights and offsets, then `adamorph ik ... --robots {name}`")
+
+
+DEFAULT_CALIBRATION_CLIPS = ("bandai_walk_normal.bvh", "bandai_wave_right_hand.bvh")
+
+
+@robots.command("calibrate")
+@click.argument("names", nargs=-1)
+@click.option("--clip", "clips", multiple=True, type=click.Path(path_type=Path, dir_okay=False),
+              help="Human clips to calibrate on (BVH, npz or convert's MCAP; repeatable). "
+                   "Default: the shipped walk and wave clips.")
+@click.option("--rounds", default=3, show_default=True, help="Fixed-point rounds.")
+@click.option("--dry-run", is_flag=True, help="Print the points, do not write the robot files.")
+def calibrate(names: tuple[str, ...], clips: tuple[Path, ...], rounds: int, dry_run: bool) -> None:
+    """Measure where on each mapped link its SMPL joint sits and store it as `point_m`.
+
+    Solves the clips with the teacher, moves each tracked point by its mean body-frame residual,
+    and repeats (see adamorph/teacher/calibrate.py). NAMES are robot names or 'all' (default).
+
+    \b
+    Examples:
+      adamorph robots calibrate my_humanoid
+      adamorph robots calibrate all --clip out/bandai_walk_normal.mcap --rounds 4
+    """
+    from adamorph.label import load_human  # noqa: PLC0415
+    from adamorph.robots.registry import default_robots_dir, get_robot  # noqa: PLC0415
+    from adamorph.teacher.batch import resolve_robot_names  # noqa: PLC0415
+    from adamorph.teacher.calibrate import calibrate_points, write_points  # noqa: PLC0415
+
+    examples = Path(__file__).resolve().parents[1] / "examples" / "data"
+    sources = list(clips) or [examples / name for name in DEFAULT_CALIBRATION_CLIPS]
+    humans = [load_human(path) for path in sources]
+    for name in resolve_robot_names(names or ("all",)):
+        robot = get_robot(name)
+        points, history = calibrate_points(robot, humans, rounds=rounds)
+        errors = " -> ".join(f"{e * 1000:.1f}" for e in history)
+        click.echo(f"{name}: mean keypoint error {errors} mm")
+        if not dry_run:
+            write_points(default_robots_dir() / f"{name}.toml", robot.mapped_smpl_joints, points)

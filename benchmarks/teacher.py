@@ -4,7 +4,8 @@ The baseline is ours, written the way GMR solves (Araujo et al. 2025): for every
 from the previous one, mink differential IK with one FrameTask per mapped body, two stages
 (stage 1: orientations + root position; stage 2: positions + orientations), the daqp QP solver
 and configuration limits, iterated until the step is small. Both methods track the *same*
-TeacherTargets (same human scaling and grounding), so keypoint errors compare like for like.
+TeacherTargets (same human scaling and grounding) at the same calibrated body points
+(``point_m`` in the robot files), so keypoint errors compare like for like.
 
     python benchmarks/teacher.py                       # shipped clips, all robots
     python benchmarks/teacher.py --robots unitree_g1 --baseline-frames 60
@@ -47,6 +48,10 @@ def gmr_style_baseline(robot, targets, frames: int, max_iterations: int = 10, dt
     stage2 = [mink.FrameTask(n, "body", position_cost=max(w, 0.05), orientation_cost=max(0.2 * o, 0.01),
                              lm_damping=1.0) for n, w, o in zip(names, robot.position_weights, robot.orientation_weights)]
     limits = [mink.ConfigurationLimit(model)]
+    points = robot.tracked_points  # the same calibrated body-frame points the teacher tracks
+    # A FrameTask drives the body origin: aim it so that the tracked point lands on the target
+    # when the body has its target orientation.
+    origin_targets = targets.positions - np.einsum("tmij,mj->tmi", targets.rotations, points)
     q = robot.qpos(targets.positions[0, 0], np.array([1.0, 0, 0, 0]), robot.default_dof_pos)
     configuration.update(q)
     errors = np.zeros(frames)
@@ -54,7 +59,7 @@ def gmr_style_baseline(robot, targets, frames: int, max_iterations: int = 10, dt
     for t in range(frames):
         for k, name in enumerate(names):
             pose = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(targets.rotations[t, k]),
-                                                          targets.positions[t, k])
+                                                          origin_targets[t, k])
             stage1[k].set_target(pose)
             stage2[k].set_target(pose)
         for tasks in (stage1, stage2):
@@ -63,7 +68,8 @@ def gmr_style_baseline(robot, targets, frames: int, max_iterations: int = 10, dt
                 configuration.integrate_inplace(velocity, dt)
                 if np.linalg.norm(velocity) * dt < 1e-3:
                     break
-        body = np.array([configuration.data.xpos[b] for b in robot.map_body_ids])
+        body = np.array([configuration.data.xpos[b] + configuration.data.xmat[b].reshape(3, 3) @ p
+                         for b, p in zip(robot.map_body_ids, points)])
         errors[t] = np.linalg.norm(body - targets.positions[t], axis=1).mean()
     return time.perf_counter() - start, errors
 

@@ -52,6 +52,11 @@ class Robot:
         return np.array([t.orientation_weight for t in self.spec.body_map])
 
     @property
+    def tracked_points(self) -> np.ndarray:
+        """(M, 3) body-frame point of each mapped body that tracks its SMPL joint."""
+        return np.array([t.point_m for t in self.spec.body_map], dtype=np.float64)
+
+    @property
     def rest_offsets_wxyz(self) -> np.ndarray:
         return np.array([t.rest_offset_wxyz for t in self.spec.body_map])
 

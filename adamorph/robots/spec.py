@@ -43,6 +43,10 @@ class BodyTarget:
     orientation_weight: float
     # Rotation of the robot body frame relative to the SMPL joint frame at the rest (T-)pose.
     rest_offset_wxyz: tuple[float, float, float, float]
+    # The tracked point in the body frame (metres): where on the robot link the SMPL joint sits.
+    # Link origins are often far from it (a torso origin at the waist vs SMPL's chest joint);
+    # `adamorph robots calibrate` measures it. Default: the body origin.
+    point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -143,6 +147,7 @@ def parse_robot_file(path: Path) -> RobotSpec:
                 position_weight=pw,
                 orientation_weight=ow,
                 rest_offset_wxyz=_quat(entry.get("rest_offset_wxyz", [1, 0, 0, 0]), where + "rest_offset_wxyz", fail),
+                point_m=_vector(entry.get("point_m", [0.0, 0.0, 0.0]), 3, where + "point_m", fail),
             )
         )
     if "pelvis" not in map_t:

@@ -115,7 +115,8 @@ def _smoothness(n_frames: int, weights: np.ndarray, diffs: tuple[np.ndarray, np.
 
 
 class TeacherSolver:
-    def __init__(self, robot: Robot, config: TeacherConfig = TeacherConfig()):
+    def __init__(self, robot: Robot, config: TeacherConfig = TeacherConfig(),
+                 tracked_points: np.ndarray | None = None):
         self.robot = robot
         self.config = config
         tree = robot.tree
@@ -128,7 +129,9 @@ class TeacherSolver:
         self.foot_ids = np.repeat(robot.foot_body_ids, 2)  # left toe, left heel, right toe, right heel
         self.foot_points = robot.foot_points.reshape(4, 3)
         self.jacobian_ids = np.concatenate([robot.map_body_ids, self.foot_ids])
-        self.jacobian_points = np.concatenate([np.zeros((len(robot.map_body_ids), 3)), self.foot_points])
+        # Body-frame points that track the SMPL joints (robot file, or a calibration in progress).
+        self.tracked_points = robot.tracked_points if tracked_points is None else np.asarray(tracked_points)
+        self.jacobian_points = np.concatenate([self.tracked_points, self.foot_points])
         n = self.n
         accel = np.full(n, config.acceleration_weight)
         accel[0:3], accel[3:6] = config.root_acceleration_weight, config.root_rotation_acceleration_weight
@@ -154,8 +157,8 @@ class TeacherSolver:
         cfg, robot = self.config, self.robot
         frames, n = len(p), self.n
         fk = robot.fk_full(p, geo.matrix_to_quat_wxyz(rot), q)
-        body_pos = fk.body_pos[:, robot.map_body_ids]
         body_rot = fk.body_rot[:, robot.map_body_ids]
+        body_pos = fk.body_pos[:, robot.map_body_ids] + np.einsum("tmij,mj->tmi", body_rot, self.tracked_points)
         e_pos = body_pos - targets.positions  # (T, M, 3)
         e_rot = geo.so3_log(body_rot @ np.swapaxes(targets.rotations, -1, -2))
         foot = fk.body_pos[:, self.foot_ids] + np.einsum("tkij,kj->tki", fk.body_rot[:, self.foot_ids], self.foot_points)
@@ -214,6 +217,11 @@ class TeacherSolver:
         _smoothness(frames, self.w_smooth, (first, second), system, grad)
         return cost, system, grad
 
+    def tracked_positions(self, p: np.ndarray, rot: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """(T, M, 3) world positions of the tracked points of the mapped bodies."""
+        body_pos, body_rot = self.robot.fk(p, geo.matrix_to_quat_wxyz(rot), q)
+        return body_pos + np.einsum("tmij,mj->tmi", body_rot, self.tracked_points)
+
     def _step(self, p, rot, q, delta):
         p_new = p + delta[:, 0:3]
         rot_new = geo.so3_exp(delta[:, 3:6]) @ rot
@@ -258,8 +266,7 @@ class TeacherSolver:
             damping = max(damping / 3.0, 1e-7)
             if improvement < cfg.tolerance:
                 break
-        body_pos, _ = self.robot.fk(p, geo.matrix_to_quat_wxyz(rot), q)
-        error = np.linalg.norm(body_pos - targets.positions, axis=-1).mean(axis=1)
+        error = np.linalg.norm(self.tracked_positions(p, rot, q) - targets.positions, axis=-1).mean(axis=1)
         return RobotTrajectory(
             robot=self.robot.name, fps=targets.fps, root_pos=p, root_quat_wxyz=geo.matrix_to_quat_wxyz(rot),
             dof_pos=q, joint_names=self.robot.joint_names, joint_range=self.robot.joint_ranges.copy(),
