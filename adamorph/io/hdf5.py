@@ -5,6 +5,8 @@
     /human/joint_positions_m   (T, 22, 3) SMPL body joints, world, metres (Z-up)
     /human/root_pos            (T, 3) pelvis
     /human/root_quat_wxyz      (T, 4) pelvis orientation
+    /human/local_quat_wxyz     (T, 21, 4) body joints 1..21 relative to their parents (SMPL rest = identity)
+    /human/rest_offsets_m      (22, 3) joint offsets from parent at rest; /human/betas (B,)
            attrs: joint_names, parents, fps
     /robots/<name>/root_pos        (T, 3)  metres
     /robots/<name>/root_quat_wxyz  (T, 4)  MuJoCo order
@@ -57,6 +59,11 @@ def write_robot_h5(path: str | Path, trajectories: list[RobotTrajectory], human:
             group.create_dataset("joint_positions_m", data=joints, compression="gzip", compression_opts=1)
             group.create_dataset("root_pos", data=human.root_position)
             group.create_dataset("root_quat_wxyz", data=geo.matrix_to_quat_wxyz(human.root_rotation))
+            group.create_dataset("local_quat_wxyz", data=geo.matrix_to_quat_wxyz(human.local_rotations))
+            group.create_dataset("rest_offsets_m", data=human.rest_offsets)
+            group.create_dataset("betas", data=np.asarray(human.betas, dtype=np.float64))
+            group.attrs["body_model"] = human.body_model
+            group.attrs["name"] = human.name
             group.attrs["joint_names"] = list(human.joint_names)
             group.attrs["parents"] = list(human.parents)
             group.attrs["fps"] = human.fps

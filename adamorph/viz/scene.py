@@ -3,9 +3,10 @@
 * ``.mcap``: the human clip (``convert``) plus any robot trajectories (``ik``'s MCAP, read by
   ``adamorph.io.mcap_robots.read_retarget_mcap``); per-robot metrics from the ``metrics_json``
   key of the provenance record (what `adamorph ik` writes) or a metadata record named ``metrics``.
-* ``.h5`` / ``.hdf5``: robot trajectories plus the human joint positions and root (``read_robot_h5``);
-  per-robot metrics from the root attribute ``metrics_json``. The HDF5 file stores no local joint
-  rotations, so the human is drawn as a skeleton only and has no activity curve.
+* ``.h5`` / ``.hdf5``: robot trajectories plus the human (``read_robot_h5``); per-robot metrics
+  from the root attribute ``metrics_json``. Files from `adamorph ik` carry the full pose (local
+  joint rotations, rest offsets), so the human gets its surface and activity curve; files with
+  joint positions only are drawn as a skeleton.
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from adamorph import geometry as geo
 
 from adamorph.errors import InputError
 from adamorph.motion.clip import HumanClip
@@ -102,6 +105,22 @@ def load_mcap(path: Path) -> Scene:
     return scene
 
 
+def _clip_from_h5(human: dict, fps: float, name: str) -> HumanClip | None:
+    needed = ("root_pos", "root_quat_wxyz", "local_quat_wxyz", "rest_offsets_m")
+    if not all(k in human for k in needed):
+        return None
+    root_pos = np.asarray(human["root_pos"], dtype=np.float64)
+    local = np.asarray(human["local_quat_wxyz"], dtype=np.float64)
+    if root_pos.ndim != 2 or local.shape != (len(root_pos), len(SMPL_BODY_JOINTS) - 1, 4) \
+            or not np.isfinite(local).all():
+        return None
+    return HumanClip(name=name, fps=fps, root_position=root_pos,
+                     root_rotation=geo.quat_wxyz_to_matrix(np.asarray(human["root_quat_wxyz"], dtype=np.float64)),
+                     local_rotations=geo.quat_wxyz_to_matrix(local),
+                     betas=np.asarray(human.get("betas", np.zeros(10)), dtype=np.float64),
+                     rest_offsets=np.asarray(human["rest_offsets_m"], dtype=np.float64), body_model="")
+
+
 def load_h5(path: Path) -> Scene:
     from adamorph.io.hdf5 import read_robot_h5  # noqa: PLC0415
 
@@ -119,6 +138,11 @@ def load_h5(path: Path) -> Scene:
     metrics_text = attrs.get(METRICS_ATTR)
     metrics = _parse_metrics({METRICS_ATTR: metrics_text}, str(path)) if metrics_text else {}
     name = Path(str(attrs.get("source_file", "") or path.stem)).stem
+    clip = _clip_from_h5(human, fps, name)
+    if clip is not None:  # full pose stored (files from `adamorph ik`): surface and activity too
+        scene = _scene_from_clip(path, clip, joints, trajectories)
+        scene.metrics = metrics
+        return scene
     return Scene(source=path, name=name, subject=str(attrs.get("subject", "")), fps=fps, joint_positions=joints,
                  joint_rotations=None, clip=None, trajectories=trajectories, metrics=metrics)
 

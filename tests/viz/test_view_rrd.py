@@ -67,7 +67,7 @@ def test_h5_grid_has_every_robot_link_and_curves(viz_files: VizFiles, tmp_path: 
             assert sorted(data[f"/plots/{plot}/{name}"]["frames"]) == frames[1:]
         assert sorted(data[f"/plots/limit_margin/{name}"]["frames"]) == frames
     assert sorted(data["/plots/root_speed/human"]["frames"]) == frames[1:]
-    assert "/plots/activity/human" not in data  # the HDF5 file has no joint rotations
+    assert sorted(data["/plots/activity/human"]["frames"]) == frames[1:]  # ik's HDF5 stores the full pose
     assert any(c.startswith("TextDocument:") for c in data["/metrics"]["static"])
 
 
