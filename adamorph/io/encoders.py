@@ -48,33 +48,44 @@ def canonical_features_table(time_ns: np.ndarray, frames: np.ndarray, linear_vel
     return table.packed_doubles(6, joint_rot6d)
 
 
-def _stamp_rows(time_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """google.protobuf.Timestamp bytes per row as a padded (T, W) table and (T,) lengths."""
-    return timestamp_table(time_ns).padded()
+VECTOR3_BYTES = 27  # foxglove.Vector3 with x, y, z all written: 3 x (1-byte tag + 8 bytes)
+QUATERNION_BYTES = 36  # foxglove.Quaternion x, y, z, w: 4 x 9
 
 
 def _len_prefix(field_number: int, length: int) -> bytes:
     return tag(field_number, WIRE_LEN) + encode_varint(length)
 
 
+def _doubles_block(count: int) -> bytes:
+    return b"".join(bytes([((f + 1) << 3) | WIRE_FIXED64]) + bytes(8) for f in range(count))
+
+
 @functools.lru_cache(maxsize=256)
-def _transform_template(names: tuple[bytes, ...], length: int) -> tuple[np.ndarray, list[tuple[int, int, int]]]:
+def _transform_template(names: tuple[bytes, ...], stamp_bytes: int) -> tuple[np.ndarray, list[tuple[int, int, int]]]:
     """Bytes of one FrameTransforms row with zeroed stamps/doubles, and each transform's
-    (stamp, Vector3, Quaternion) offsets; cached per skeleton and timestamp length."""
-    vector_body, quat_body = 27, 36
+    (stamp, Vector3, Quaternion) offsets; cached per skeleton and timestamp width."""
     template, slots = bytearray(), []
     for name_bytes in names:
-        body = len(_len_prefix(1, length)) + length + len(name_bytes) + 2 + vector_body + 2 + quat_body
-        template += _len_prefix(1, body) + _len_prefix(1, length)
+        body = (len(_len_prefix(1, stamp_bytes)) + stamp_bytes + len(name_bytes)
+                + len(_len_prefix(4, VECTOR3_BYTES)) + VECTOR3_BYTES + len(_len_prefix(5, QUATERNION_BYTES))
+                + QUATERNION_BYTES)
+        template += _len_prefix(1, body) + _len_prefix(1, stamp_bytes)
         stamp_at = len(template)
-        template += bytes(length) + name_bytes + _len_prefix(4, vector_body)
+        template += bytes(stamp_bytes) + name_bytes + _len_prefix(4, VECTOR3_BYTES)
         vec_at = len(template)
-        template += b"".join(bytes([(f << 3) | WIRE_FIXED64]) + bytes(8) for f in (1, 2, 3))
-        template += _len_prefix(5, quat_body)
+        template += _doubles_block(3) + _len_prefix(5, QUATERNION_BYTES)
         quat_at = len(template)
-        template += b"".join(bytes([(f << 3) | WIRE_FIXED64]) + bytes(8) for f in (1, 2, 3, 4))
+        template += _doubles_block(4)
         slots.append((stamp_at, vec_at, quat_at))
     return np.frombuffer(bytes(template), dtype=np.uint8), slots
+
+
+def _fill_doubles(block: np.ndarray, at: int, values: np.ndarray) -> None:
+    """Write (T, k) float64 ``values`` (or one broadcast row) into k tagged double slots at ``at``."""
+    count = values.shape[1]
+    slots = block[:, at:at + 9 * count].reshape(len(block), count, 9)
+    slots[:, :, 1:] = np.ascontiguousarray(values[:1] if values.strides[0] == 0 else values).view(np.uint8).reshape(
+        -1, count, 8)
 
 
 def transforms_table(time_ns: np.ndarray,
@@ -84,41 +95,26 @@ def transforms_table(time_ns: np.ndarray,
 
     Fixed-layout fast path (the /tf topics are most of convert's bytes): every transform is
     ``[tag len] [timestamp] [parent] [child] [Vector3: 3 doubles] [Quaternion: 4 doubles]`` with all
-    seven doubles always written (explicit zeros are valid proto3 and decode the same), so within
-    a group of rows whose timestamp bytes have the same length, the whole message is one
-    fixed-width row: a constant template plus a few column slices. That replaces ~10 field
-    objects per transform (measured: 10 ms -> ~1 ms per 170-frame clip with 22 transforms).
+    seven doubles always written (explicit zeros are valid proto3 and decode the same), and the
+    timestamps are fixed-width too (``wire.timestamp_table``), so the whole message is one
+    fixed-width row: a cached constant template plus a few column slices. That replaces ~10
+    field objects per transform (measured: 10 ms -> ~1 ms per 170-frame clip with 22 transforms).
     """
     num_rows = len(time_ns)
-    stamp, stamp_len = _stamp_rows(np.asarray(time_ns, dtype=np.int64))
-    vector_body = 27  # 3 x (1-byte tag + 8 bytes)
-    quat_body = 36  # 4 x (1 + 8)
-    table_parts, lengths = [], np.zeros(num_rows, dtype=np.int64)
-    rows_out = np.zeros((num_rows, 0), dtype=np.uint8)
-    groups = np.unique(stamp_len) if num_rows else np.zeros(0, dtype=np.int64)
-    # Layout per transform for a given timestamp length L (same for every transform of a frame).
-    names = [(_len_prefix(2, len(p.encode())) + p.encode() + _len_prefix(3, len(c.encode())) + c.encode())
-             for p, c, _, _ in transforms]
-    translations = [np.broadcast_to(np.asarray(t, dtype="<f8"), (num_rows, 3)) for _, _, t, _ in transforms]
-    rotations = [np.broadcast_to(np.asarray(r, dtype="<f8"), (num_rows, 4)) for _, _, _, r in transforms]
-    width_of = {length: _transform_template(tuple(names), length) for length in groups.tolist()}
-    if num_rows:
-        widest = max(t.size for t, _ in width_of.values())
-        rows_out = np.zeros((num_rows, widest), dtype=np.uint8)
-        for length, (template, slots) in width_of.items():
-            rows = np.flatnonzero(stamp_len == length)
-            block = np.empty((len(rows), template.size), dtype=np.uint8)
-            block[:] = template
-            for k, (stamp_at, vec_at, quat_at) in enumerate(slots):
-                block[:, stamp_at:stamp_at + length] = stamp[rows, :length]
-                tr, rot = translations[k], rotations[k]
-                vec = block[:, vec_at:vec_at + vector_body].reshape(len(rows), 3, 9)
-                vec[:, :, 1:] = (tr[0:1] if tr.strides[0] == 0 else tr[rows]).view(np.uint8).reshape(-1, 3, 8)
-                quat = block[:, quat_at:quat_at + quat_body].reshape(len(rows), 4, 9)
-                quat[:, :, 1:] = (rot[0:1] if rot.strides[0] == 0 else rot[rows]).view(np.uint8).reshape(-1, 4, 8)
-            rows_out[rows, :template.size] = block
-            lengths[rows] = template.size
-    return FrameTable(num_rows).raw(rows_out, lengths)
+    stamp = timestamp_table(np.asarray(time_ns, dtype=np.int64))
+    stamp_blob, _ = stamp.to_bytes()
+    stamp_bytes = int(stamp.lengths[0]) if num_rows else 0
+    stamps = np.frombuffer(stamp_blob, dtype=np.uint8).reshape(num_rows, stamp_bytes)
+    names = tuple(_len_prefix(2, len(p.encode())) + p.encode() + _len_prefix(3, len(c.encode())) + c.encode()
+                  for p, c, _, _ in transforms)
+    template, slots = _transform_template(names, stamp_bytes)
+    block = np.empty((num_rows, template.size), dtype=np.uint8)
+    block[:] = template
+    for (stamp_at, vec_at, quat_at), (_, _, translation, rotation_xyzw) in zip(slots, transforms):
+        block[:, stamp_at:stamp_at + stamp_bytes] = stamps
+        _fill_doubles(block, vec_at, np.broadcast_to(np.asarray(translation, dtype="<f8"), (num_rows, 3)))
+        _fill_doubles(block, quat_at, np.broadcast_to(np.asarray(rotation_xyzw, dtype="<f8"), (num_rows, 4)))
+    return FrameTable(num_rows).raw(block)
 
 
 def frame_transforms_table(time_ns: np.ndarray, root_position_m: np.ndarray, root_quat_xyzw: np.ndarray,

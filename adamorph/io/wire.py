@@ -180,16 +180,6 @@ class FrameTable:
         return self.extend(sub)
 
     # -- output ------------------------------------------------------------------------------------
-    def padded(self) -> tuple[np.ndarray, np.ndarray]:
-        """The rows as a zero-padded (T, W) uint8 table and (T,) lengths (for embedding as a block)."""
-        blob, offsets = self.to_bytes()
-        data = np.frombuffer(blob, dtype=np.uint8)
-        width = int(self.lengths.max()) if self.num_rows else 0
-        table = np.zeros((self.num_rows, width), dtype=np.uint8)
-        keep = np.arange(width)[None, :] < self.lengths[:, None]
-        table[keep] = data
-        return table, self.lengths.copy()
-
     def to_bytes(self) -> tuple[memoryview, np.ndarray]:
         """All rows concatenated (a buffer, no copy to ``bytes``), and (T + 1,) row start offsets."""
         offsets = np.zeros(self.num_rows + 1, dtype=np.int64)

@@ -255,7 +255,6 @@ def bvh_to_clip(
     world = UP_TO_WORLD[up]
 
     betas, tpose = _fitted_alignment(aligner, body, scale, world, up, betas)
-    rest_joints = body.rest_joints(betas)
     num_frames = motion.num_frames
     global_rot = np.empty((num_frames, NUM_BODY_JOINTS, 3, 3))
     mapped = sorted(cap)

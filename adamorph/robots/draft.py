@@ -89,7 +89,7 @@ def draft_robot_toml(
         facing = facing_frame(pos[tree.body_id(feet["left"])], pos[tree.body_id(feet["right"])])
     forward, left = facing[:, 0], facing[:, 1]
     lines = [
-        f"# Robot file for adamorph (see robots/README.md). Offsets/scales/contacts measured from the model.",
+        "# Robot file for adamorph (see robots/README.md). Offsets/scales/contacts measured from the model.",
         f"name = {json.dumps(name)}",
         f"maker = {json.dumps(maker)}",
         f"licence = {json.dumps(licence)}",

@@ -28,7 +28,7 @@ def resolve_robot_names(requested: Iterable[str]) -> list[str]:
             else:
                 raise RobotSpecError(f"--robots: unknown robot {name!r} (registered: {', '.join(known)})")
     if not names:
-        raise RobotSpecError(f"--robots: no robot names given (use 'all' or names from `adamorph robots`)")
+        raise RobotSpecError("--robots: no robot names given (use 'all' or names from `adamorph robots`)")
     return list(dict.fromkeys(names))
 
 

@@ -6,9 +6,9 @@ import pytest
 from adamorph import geometry as geo
 from adamorph.metrics import evaluate
 from adamorph.motion.load import load_motion
-from adamorph.motion.skeleton import JOINT_INDEX, NUM_BODY_JOINTS
+from adamorph.motion.skeleton import NUM_BODY_JOINTS
 from adamorph.robots.registry import get_robot
-from adamorph.teacher import TeacherConfig, TeacherSolver, build_targets, retarget_with_teacher
+from adamorph.teacher import TeacherSolver, build_targets, retarget_with_teacher
 from adamorph.teacher.solver import _Banded
 from tests.conftest import RUN, WALK_NORMAL
 

@@ -8,7 +8,6 @@ The last screenshot is kept at ``out/ci/view_web.png`` for the README / CI artif
 
 from __future__ import annotations
 
-import os
 import shutil
 import socket
 import subprocess
