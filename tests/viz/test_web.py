@@ -69,7 +69,8 @@ def test_view_web_in_headless_chromium(viz_files: VizFiles, tmp_path: Path) -> N
     web_port, grpc_port = _free_port(), _free_port()
     server = subprocess.Popen(
         [sys.executable, "-c", SERVE, "view", str(viz_files.robots_h5), "--web", "--web-port", str(web_port),
-         "--grpc-port", str(grpc_port), "--serve-seconds", str(TIMEOUT_S + 30)],
+         "--grpc-port", str(grpc_port), "--serve-seconds", str(TIMEOUT_S + 30),
+         "--no-surface"],  # the orange skeleton is what the pixel check looks for (a surface hides it)
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=Path(__file__).resolve().parents[2])
     browser = None
     try:
