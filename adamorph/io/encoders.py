@@ -81,17 +81,20 @@ def _transform_template(names: tuple[bytes, ...], stamp_bytes: int) -> tuple[np.
 
 
 def _fill_doubles(block: np.ndarray, at: int, values: np.ndarray) -> None:
-    """Write (T, k) float64 ``values`` (or one broadcast row) into k tagged double slots at ``at``."""
-    count = values.shape[1]
+    """Write (T, k) float64 ``values``, or one (k,) row for every frame, into k tagged double slots."""
+    values = np.asarray(values, dtype="<f8")
+    if values.ndim == 2 and values.strides[0] == 0:  # a broadcast view: one row is enough
+        values = values[0]
+    count = values.shape[-1]
     slots = block[:, at:at + 9 * count].reshape(len(block), count, 9)
-    slots[:, :, 1:] = np.ascontiguousarray(values[:1] if values.strides[0] == 0 else values).view(np.uint8).reshape(
-        -1, count, 8)
+    slots[:, :, 1:] = np.ascontiguousarray(values).view(np.uint8).reshape(-1, count, 8)
 
 
 def transforms_table(time_ns: np.ndarray,
                      transforms: Sequence[tuple[str, str, np.ndarray, np.ndarray]]) -> FrameTable:
-    """foxglove.FrameTransforms rows from (parent frame, child frame, translation (T, 3),
-    rotation_xyzw (T, 4)) per transform, all stamped with the row's time.
+    """foxglove.FrameTransforms rows from (parent frame, child frame, translation (T, 3) or (3,),
+    rotation_xyzw (T, 4) or (4,)) per transform, all stamped with the row's time; a 1-D value is
+    the same in every row.
 
     Fixed-layout fast path (the /tf topics are most of convert's bytes): every transform is
     ``[tag len] [timestamp] [parent] [child] [Vector3: 3 doubles] [Quaternion: 4 doubles]`` with all
@@ -112,8 +115,8 @@ def transforms_table(time_ns: np.ndarray,
     block[:] = template
     for (stamp_at, vec_at, quat_at), (_, _, translation, rotation_xyzw) in zip(slots, transforms):
         block[:, stamp_at:stamp_at + stamp_bytes] = stamps
-        _fill_doubles(block, vec_at, np.broadcast_to(np.asarray(translation, dtype="<f8"), (num_rows, 3)))
-        _fill_doubles(block, quat_at, np.broadcast_to(np.asarray(rotation_xyzw, dtype="<f8"), (num_rows, 4)))
+        _fill_doubles(block, vec_at, translation)
+        _fill_doubles(block, quat_at, rotation_xyzw)
     return FrameTable(num_rows).raw(block)
 
 
@@ -126,12 +129,10 @@ def frame_transforms_table(time_ns: np.ndarray, root_position_m: np.ndarray, roo
     Joint j's transform places its frame in its parent's frame: translation = rest offset (fixed),
     rotation = local rotation (``local_quat_xyzw[:, j - 1]``); this is exactly forward kinematics.
     """
-    num_frames = len(time_ns)
     rest_offsets_m = np.asarray(rest_offsets_m, dtype=np.float64)
     transforms = [(world_frame, joint_names[0], root_position_m, root_quat_xyzw)]
     for joint in range(1, len(joint_names)):
-        transforms.append((joint_names[parents[joint]], joint_names[joint],
-                           np.broadcast_to(rest_offsets_m[joint], (num_frames, 3)),
+        transforms.append((joint_names[parents[joint]], joint_names[joint], rest_offsets_m[joint],
                            local_quat_xyzw[:, joint - 1]))
     return transforms_table(time_ns, transforms)
 
