@@ -22,30 +22,31 @@ def _frame_numbers(frames: np.ndarray) -> np.ndarray:
     return frames
 
 
+def _stamped_arrays_table(time_ns: np.ndarray, frames: np.ndarray, *arrays: np.ndarray) -> FrameTable:
+    """The layout our per-frame messages share: timestamp = 1, frame = 2, then packed repeated
+    doubles numbered 3, 4, ... in the order given."""
+    table = FrameTable(len(time_ns))
+    table.message_field(1, timestamp_table(time_ns))
+    table.fixed_varint_field(2, _frame_numbers(frames))
+    for field_number, values in enumerate(arrays, start=3):
+        table.packed_doubles(field_number, values)
+    return table
+
+
 def human_pose_table(time_ns: np.ndarray, frames: np.ndarray, root_position_m: np.ndarray,
                      root_quat_xyzw: np.ndarray, local_quat_xyzw: np.ndarray,
                      joint_positions_m: np.ndarray) -> FrameTable:
     """adamorph.v1.HumanPose rows; arrays are (T, 3), (T, 4), (T, 21, 4), (T, 22, 3)."""
-    table = FrameTable(len(time_ns))
-    table.message_field(1, timestamp_table(time_ns))
-    table.fixed_varint_field(2, _frame_numbers(frames))
-    table.packed_doubles(3, root_position_m)
-    table.packed_doubles(4, root_quat_xyzw)
-    table.packed_doubles(5, local_quat_xyzw)
-    return table.packed_doubles(6, joint_positions_m)
+    return _stamped_arrays_table(time_ns, frames, root_position_m, root_quat_xyzw, local_quat_xyzw,
+                                 joint_positions_m)
 
 
 def canonical_features_table(time_ns: np.ndarray, frames: np.ndarray, linear_velocity_mps: np.ndarray,
                              angular_velocity_radps: np.ndarray, projected_gravity: np.ndarray,
                              joint_rot6d: np.ndarray) -> FrameTable:
     """adamorph.v1.CanonicalFeatures rows; arrays are (T, 3), (T, 3), (T, 3), (T, 21, 6)."""
-    table = FrameTable(len(time_ns))
-    table.message_field(1, timestamp_table(time_ns))
-    table.fixed_varint_field(2, _frame_numbers(frames))
-    table.packed_doubles(3, linear_velocity_mps)
-    table.packed_doubles(4, angular_velocity_radps)
-    table.packed_doubles(5, projected_gravity)
-    return table.packed_doubles(6, joint_rot6d)
+    return _stamped_arrays_table(time_ns, frames, linear_velocity_mps, angular_velocity_radps,
+                                 projected_gravity, joint_rot6d)
 
 
 VECTOR3_BYTES = 27  # foxglove.Vector3 with x, y, z all written: 3 x (1-byte tag + 8 bytes)
@@ -141,10 +142,5 @@ def robot_state_table(time_ns: np.ndarray, frames: np.ndarray, root_position_m: 
                       root_quat_xyzw: np.ndarray, dof_pos_rad: np.ndarray,
                       tracking_residual_m: np.ndarray) -> FrameTable:
     """adamorph.v1.RobotState rows; arrays are (T, 3), (T, 4), (T, N), (T,)."""
-    table = FrameTable(len(time_ns))
-    table.message_field(1, timestamp_table(time_ns))
-    table.fixed_varint_field(2, _frame_numbers(frames))
-    table.packed_doubles(3, root_position_m)
-    table.packed_doubles(4, root_quat_xyzw)
-    table.packed_doubles(5, dof_pos_rad)
+    table = _stamped_arrays_table(time_ns, frames, root_position_m, root_quat_xyzw, dof_pos_rad)
     return table.double_fields(6, np.asarray(tracking_residual_m, dtype=np.float64).reshape(-1, 1), always=True)
