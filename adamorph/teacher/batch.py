@@ -11,7 +11,7 @@ from adamorph.motion.clip import HumanClip
 from adamorph.robots.registry import get_robot, load_registry
 from adamorph.robots.spec import RobotSpecError
 from adamorph.robots.trajectory import RobotTrajectory
-from adamorph.teacher.solver import TeacherConfig, TeacherSolver
+from adamorph.teacher.solver import TeacherConfig, TeacherSolver, warm_up
 from adamorph.teacher.targets import TeacherTargets, build_targets
 
 
@@ -59,6 +59,7 @@ def run_teacher(clip: HumanClip, robot_names: list[str], config: TeacherConfig =
     """
     for name in robot_names:
         get_robot(name)
+    warm_up(get_robot(robot_names[0]))  # compiled kernels, inherited by the forked workers
     workers = min(workers or os.cpu_count() or 1, len(robot_names))
     tasks = [(clip, name, config) for name in robot_names]
     results: dict[str, TeacherResult] = {}

@@ -20,16 +20,17 @@ the initial guess of every frame is the human pelvis pose itself.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import LinAlgError, solveh_banded
-from threadpoolctl import threadpool_limits
+from scipy.linalg import lapack
+from threadpoolctl import ThreadpoolController
 
 from adamorph import geometry as geo
-from adamorph.robots.kinematics import jacobians
 from adamorph.robots.robot import Robot
 from adamorph.robots.trajectory import RobotTrajectory
+from adamorph.teacher import kernel
 from adamorph.teacher.targets import TeacherTargets
 
 
@@ -39,6 +40,7 @@ class TeacherConfig:
     root_position_gain: float = 5.0  # extra weight on the root body (pelvis): keeps the rhythm of the trajectory
     orientation_weight: float = 0.02
     ground_weight: float = 100.0
+    ground_model_margin: float = 0.005  # metres above the ground where the model already holds points
     contact_height_weight: float = 5.0
     contact_slide_weight: float = 200.0  # 1 mm/frame of planted-foot slip costs like 1.4 cm of tracking error
     velocity_weight: float = 1e-3
@@ -46,40 +48,48 @@ class TeacherConfig:
     root_acceleration_weight: float = 50.0  # root position (m / frame^2); keeps contact switches smooth
     root_rotation_acceleration_weight: float = 5.0
     posture_weight: float = 1e-4
-    iterations: int = 6
+    joint_step_damping: float = 1e-3  # added to the Gauss-Newton diagonal of every joint (per rad^2)
+    per_frame_steps: int = 4  # frame-by-frame steps before the coupled solve (cheap start)
+    max_steps: int = 20  # Gauss-Newton steps tried (rejected ones included)
+    max_factorisations: int = 8  # banded Cholesky factorisations (the expensive part of a step)
+    fresh_steps: int = 5  # the first steps each get a fresh factorisation ...
+    factor_reuse: int = 2  # ... later ones reuse one factor for this many extra steps
     tolerance: float = 2e-3  # stop when the cost drops by less than this fraction
     initial_damping: float = 1e-3
+
+
+@functools.cache
+def _thread_pools() -> ThreadpoolController:
+    # Built once: finding the loaded BLAS libraries takes about a millisecond per call.
+    return ThreadpoolController()
+
+
+def warm_up(robot: Robot) -> None:
+    """Compile (or load from numba's cache) every kernel the solver uses, on a 4-frame problem.
+
+    Call before forking workers so each does not compile on its own."""
+    frames = 4
+    pos, rot = robot.fk(np.tile([0.0, 0.0, 1.0], (frames, 1)), np.tile([1.0, 0, 0, 0], (frames, 1)),
+                        np.tile(robot.default_dof_pos, (frames, 1)))
+    contacts = np.zeros((frames, 2), dtype=bool)
+    contacts[1:3] = True
+    targets = TeacherTargets(positions=pos, rotations=rot, contacts=contacts, human_positions=np.zeros((frames, 22, 3)),
+                             segment_scale={}, fps=30.0)
+    TeacherSolver(robot).solve(targets)
 
 
 class _Banded:
     """Upper banded storage of the (T n x T n) normal matrix, half-band u = 2 n.
 
-    LAPACK keeps A[i, j] (i <= j) at ab[u + i - j, j]. A dense n x n block that couples frame
-    t - k (rows) with frame t (columns) therefore lands on a *skewed* slice of ab; a strided view
-    exposes that slice as an ordinary (T, n, n) array, so whole blocks are added with one numpy
-    operation instead of index arrays (measured 10x faster than fancy indexing here). Scratch
-    rows below the band catch the lower triangle of the diagonal blocks and are never solved.
+    LAPACK keeps A[i, j] (i <= j) at ab[u + i - j, j]; the per-frame and frame-pair blocks are
+    scattered there by ``kernel.scatter_blocks``, the smoothness bands by ``add_band``.
     """
 
     def __init__(self, frames: int, n: int):
         self.frames, self.n, self.u = frames, n, 2 * n
-        self.storage = np.zeros((3 * n, frames * n))  # rows > u: scratch for the lower triangles
-        self.ab = self.storage[: self.u + 1]
-
-    def _skewed(self, first_row: int) -> np.ndarray:
-        """View V[t, i, j] = storage[first_row + i - j, t n + j]."""
-        row_stride, col_stride = self.storage.strides
-        base = self.storage[first_row:]
-        return np.lib.stride_tricks.as_strided(
-            base, shape=(self.frames, self.n, self.n),
-            strides=(self.n * col_stride, row_stride, col_stride - row_stride), writeable=True)
-
-    def add_diagonal_blocks(self, blocks: np.ndarray) -> None:  # (T, n, n), symmetric
-        self._skewed(self.u)[:] += blocks
-
-    def add_next_blocks(self, pairs: np.ndarray, blocks: np.ndarray) -> None:
-        """blocks[k] couples rows of frame pairs[k] with columns of frame pairs[k] + 1."""
-        self._skewed(self.u - self.n)[pairs + 1] += blocks
+        # Column-major, as LAPACK stores it: no transposed copy inside the factorisation, and
+        # the per-frame blocks are scattered down contiguous columns.
+        self.ab = np.zeros((self.u + 1, frames * n), order="F")
 
     def add_band(self, offset_frames: int, values: np.ndarray) -> None:
         """Per-component diagonal of the block offset_frames apart; values (T - offset, n)."""
@@ -87,12 +97,24 @@ class _Banded:
         self.ab[row, offset_frames * self.n:] += values.ravel()
 
 
-def _smoothness(n_frames: int, weights: np.ndarray, diffs: tuple[np.ndarray, np.ndarray],
-                system: _Banded, grad: np.ndarray) -> float:
-    """Velocity/acceleration terms on the stacked state difference ``diffs`` (first, second)."""
+def _smoothness_gradient(weights: tuple[np.ndarray, np.ndarray], first: np.ndarray, second: np.ndarray,
+                         grad: np.ndarray) -> float:
+    """Velocity/acceleration terms on the stacked state differences first (T-1, n) and second
+    (T-2, n): adds their gradient to grad (T, n), returns their cost."""
     w_v, w_a = weights
-    first, second = diffs  # (T-1, n), (T-2, n)
-    cost = float((w_v * first**2).sum() + (w_a * second**2).sum())
+    grad[1:] += w_v * first
+    grad[:-1] -= w_v * first
+    if len(second):
+        grad[:-2] += w_a * second
+        grad[1:-1] += -2 * w_a * second
+        grad[2:] += w_a * second
+    return float((w_v * first**2).sum() + (w_a * second**2).sum())
+
+
+def _smoothness_bands(weights: tuple[np.ndarray, np.ndarray], system: _Banded) -> None:
+    """The (constant) Gauss-Newton matrix of the smoothness terms: three diagonal bands."""
+    w_v, w_a = weights
+    n_frames = system.frames
     diag = np.zeros((n_frames, len(w_v)))
     diag[1:] += w_v
     diag[:-1] += w_v
@@ -104,14 +126,8 @@ def _smoothness(n_frames: int, weights: np.ndarray, diffs: tuple[np.ndarray, np.
         near[:-1] += -2 * w_a
         near[1:] += -2 * w_a
         system.add_band(2, np.broadcast_to(w_a, (n_frames - 2, len(w_a))))
-        grad[:-2] += w_a * second
-        grad[1:-1] += -2 * w_a * second
-        grad[2:] += w_a * second
     system.add_band(0, diag)
     system.add_band(1, near)
-    grad[1:] += w_v * first
-    grad[:-1] -= w_v * first
-    return cost
 
 
 class TeacherSolver:
@@ -128,15 +144,21 @@ class TeacherSolver:
         self.w_rot = config.orientation_weight * robot.orientation_weights
         self.foot_ids = np.repeat(robot.foot_body_ids, 2)  # left toe, left heel, right toe, right heel
         self.foot_points = robot.foot_points.reshape(4, 3)
-        self.jacobian_ids = np.concatenate([robot.map_body_ids, self.foot_ids])
+        self.compiled = kernel.compile_tree(tree, np.concatenate([robot.map_body_ids, self.foot_ids]))
+        # Joints that move no tracked point (hand fingers, grippers) only feel posture and
+        # smoothness, so their optimum is the default posture: they stay out of the coupled
+        # solve, whose cost grows with the cube of the unknowns per frame.
+        self.solved = np.union1d(np.arange(6), self.compiled.columns).astype(np.int64)
         # Body-frame points that track the SMPL joints (robot file, or a calibration in progress).
         self.tracked_points = robot.tracked_points if tracked_points is None else np.asarray(tracked_points)
-        self.jacobian_points = np.concatenate([self.tracked_points, self.foot_points])
         n = self.n
         accel = np.full(n, config.acceleration_weight)
         accel[0:3], accel[3:6] = config.root_acceleration_weight, config.root_rotation_acceleration_weight
         self.w_smooth = (np.full(n, config.velocity_weight), accel)
         self.posture = np.clip(robot.default_dof_pos, lo, hi)
+        # Marquardt damping scales the diagonal, which is ~0 along a singular direction (a
+        # straight knee moves the foot only to second order): a floor keeps those steps small.
+        self.absolute_damping = np.r_[np.full(6, 1e-9), np.full(tree.ndof, config.joint_step_damping)]
 
     # ---- state helpers -------------------------------------------------------------------
     def _initial_state(self, targets: TeacherTargets) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -152,75 +174,113 @@ class TeacherSolver:
         first = np.concatenate([np.diff(p, axis=0), rel, np.diff(q, axis=0)], axis=1)
         return first, np.diff(first, axis=0)
 
-    def _evaluate(self, targets: TeacherTargets, p, rot, q, build: bool):
-        """Cost, and (if build) the banded normal matrix and gradient."""
-        cfg, robot = self.config, self.robot
-        frames, n = len(p), self.n
-        fk = robot.fk_full(p, geo.matrix_to_quat_wxyz(rot), q)
-        body_rot = fk.body_rot[:, robot.map_body_ids]
-        body_pos = fk.body_pos[:, robot.map_body_ids] + np.einsum("tmij,mj->tmi", body_rot, self.tracked_points)
-        e_pos = body_pos - targets.positions  # (T, M, 3)
-        e_rot = geo.so3_log(body_rot @ np.swapaxes(targets.rotations, -1, -2))
-        foot = fk.body_pos[:, self.foot_ids] + np.einsum("tkij,kj->tki", fk.body_rot[:, self.foot_ids], self.foot_points)
-        z = foot[..., 2]  # (T, 4)
-        below = z < 0.0
-        planted = np.repeat(targets.contacts, 2, axis=1)  # (T, 4)
-        sliding = planted[1:] & planted[:-1]
-        slide = (foot[1:, :, :2] - foot[:-1, :, :2]) * sliding[..., None]
-        posture = q - self.posture
+    def _workspace(self, frames: int) -> dict[str, np.ndarray]:
+        n = self.n
+        return {"cost": np.empty(frames), "hess": np.empty((frames, n, n)), "grad": np.empty((frames, n)),
+                "foot_xy": np.empty((frames, 4, 2)), "foot_jxy": np.empty((frames, 4, 2, n)),
+                "keypoint_error": np.empty(frames), "next_blocks": np.empty((max(frames - 1, 0), n, n))}
+
+    def _frame_terms(self, targets: TeacherTargets, p, rot, q, build: bool, work: dict[str, np.ndarray]) -> np.ndarray:
+        """The per-frame terms into ``work`` (compiled kernel); returns the planted mask (T, 4)."""
+        cfg, c = self.config, self.compiled
+        planted = np.repeat(targets.contacts, 2, axis=1)  # (T, 4): left toe, left heel, right toe, right heel
+        kernel.evaluate_frames(
+            build, c.parent, c.body_pos, c.body_rot, c.joint_start, c.joint_end, c.joint_hinge, c.joint_axis,
+            c.joint_anchor, c.joint_ref, c.root_body, c.column_ptr, c.columns,
+            p, rot, q, self.robot.map_body_ids, self.tracked_points, self.w_pos, self.w_rot,
+            targets.positions, targets.rotations, self.foot_ids, self.foot_points, planted,
+            cfg.ground_weight, cfg.ground_model_margin, cfg.contact_height_weight, cfg.posture_weight, self.posture,
+            work["cost"], work["hess"], work["grad"], work["foot_xy"], work["foot_jxy"], work["keypoint_error"])
+        return planted
+
+    def _evaluate(self, targets: TeacherTargets, p, rot, q, build: bool, work: dict[str, np.ndarray] | None = None):
+        """Cost, and (if build) the banded normal matrix and gradient.
+
+        Per-frame terms (tracking, ground, contact height, posture) and planted-foot sliding run
+        in the compiled kernels (``kernel.py``); the smoothness bands are NumPy vector operations.
+        """
+        cfg, c = self.config, self.compiled
+        work = work if work is not None else self._workspace(len(p))
+        planted = self._frame_terms(targets, p, rot, q, build, work)
         first, second = self._state_differences(p, rot, q)
-        cost = (float((self.w_pos[None, :, None] * e_pos**2).sum())
-                + float((self.w_rot[None, :, None] * e_rot**2).sum())
-                + cfg.ground_weight * float(((z * below) ** 2).sum())
-                + cfg.contact_height_weight * float(((z * planted) ** 2).sum())
-                + cfg.contact_slide_weight * float((slide**2).sum())
-                + cfg.posture_weight * float((posture**2).sum())
-                + float((self.w_smooth[0] * first**2).sum() + (self.w_smooth[1] * second**2).sum()))
+        cost = float(work["cost"].sum())
         if not build:
-            return cost, None, None
-        # One Jacobian call for the mapped bodies (origins) and the four foot contact points.
-        jp_all, jr_all = jacobians(robot.tree, fk, self.jacobian_ids, self.jacobian_points)
-        num_mapped = len(robot.map_body_ids)
-        jp, jr, jf = jp_all[:, :num_mapped], jr_all[:, :num_mapped], jp_all[:, num_mapped:]
-        # Per-frame residual rows stacked into one (T, R, n) Jacobian so J^T W J is one batched
-        # matmul (BLAS) rather than several einsums (measured 6x faster here).
-        jz = jf[:, :, 2, :]  # (T, 4, n)
-        jac = np.concatenate([jp.reshape(frames, -1, n), jr.reshape(frames, -1, n), jz], axis=1)
-        res = np.concatenate([e_pos.reshape(frames, -1), e_rot.reshape(frames, -1), z], axis=1)
-        weight = np.concatenate([
-            np.broadcast_to(np.repeat(self.w_pos, 3), (frames, 3 * len(self.w_pos))),
-            np.broadcast_to(np.repeat(self.w_rot, 3), (frames, 3 * len(self.w_rot))),
-            cfg.ground_weight * below + cfg.contact_height_weight * planted], axis=1)
-        weighted = np.swapaxes(jac * weight[..., None], 1, 2)  # (T, n, R)
-        hess = weighted @ jac
-        grad = (weighted @ res[..., None])[..., 0]
-        dof = slice(6, n)
-        hess[:, dof, dof] += cfg.posture_weight * np.eye(n - 6)
-        grad[:, dof] += cfg.posture_weight * posture
-        system = _Banded(frames, n)
-        # Sliding: residual xy_c(t) - xy_c(t-1) with Jacobians A = J(t), B = -J(t-1); only the
-        # frame pairs where a foot is planted contribute, so only those are assembled.
-        pairs = np.flatnonzero(sliding.any(axis=1))  # pair k couples frames k and k+1
-        if len(pairs):
-            ws = np.repeat(cfg.contact_slide_weight * sliding[pairs], 2, axis=1)  # (P, 8)
-            a = jf[pairs + 1, :, :2, :].reshape(len(pairs), 8, n)
-            b = jf[pairs, :, :2, :].reshape(len(pairs), 8, n)
-            r = slide[pairs].reshape(len(pairs), 8)
-            wa = np.swapaxes(a * ws[..., None], 1, 2)
-            wb = np.swapaxes(b * ws[..., None], 1, 2)
-            hess[pairs + 1] += wa @ a
-            hess[pairs] += wb @ b
-            grad[pairs + 1] += (wa @ r[..., None])[..., 0]
-            grad[pairs] -= (wb @ r[..., None])[..., 0]
-            system.add_next_blocks(pairs, -(wb @ a))
-        system.add_diagonal_blocks(hess)
-        _smoothness(frames, self.w_smooth, (first, second), system, grad)
-        return cost, system, grad
+            cost += kernel.sliding_cost(planted, cfg.contact_slide_weight, work["foot_xy"])
+            cost += float((self.w_smooth[0] * first**2).sum() + (self.w_smooth[1] * second**2).sum())
+            return cost, None
+        sliding = planted[1:] & planted[:-1]
+        work["pairs"] = np.flatnonzero(sliding.any(axis=1)).astype(np.int64)  # pair k couples frames k, k+1
+        cost += kernel.add_sliding(work["pairs"], planted, cfg.contact_slide_weight, work["foot_xy"],
+                                   work["foot_jxy"], c.column_ptr, c.columns, len(self.robot.map_body_ids),
+                                   work["hess"], work["grad"], work["next_blocks"])
+        grad = work["grad"].copy()
+        cost += _smoothness_gradient(self.w_smooth, first, second, grad)
+        return cost, grad
+
+    def _assemble(self, work: dict[str, np.ndarray]) -> _Banded:
+        """The banded Gauss-Newton matrix from the blocks of the last build (``_evaluate``)."""
+        frames = len(work["cost"])
+        system = _Banded(frames, len(self.solved))
+        pairs = work["pairs"]
+        kernel.scatter_blocks(work["hess"], pairs, work["next_blocks"][: len(pairs)], self.solved, system.ab, system.u)
+        _smoothness_bands((self.w_smooth[0][self.solved], self.w_smooth[1][self.solved]), system)
+        return system
 
     def tracked_positions(self, p: np.ndarray, rot: np.ndarray, q: np.ndarray) -> np.ndarray:
         """(T, M, 3) world positions of the tracked points of the mapped bodies."""
         body_pos, body_rot = self.robot.fk(p, geo.matrix_to_quat_wxyz(rot), q)
         return body_pos + np.einsum("tmij,mj->tmi", body_rot, self.tracked_points)
+
+    def _per_frame_start(self, targets: TeacherTargets, p, rot, q, work):
+        """A few Levenberg-Marquardt steps of every frame on its own (per-frame terms only: no
+        smoothness, no sliding), accepted frame by frame. Each costs one dense n x n solve per
+        frame instead of a banded factorisation, and brings every frame close to its own IK
+        optimum, so the coupled solve that follows starts near the answer."""
+        cfg = self.config
+        frames = len(p)
+        damping = np.full(frames, cfg.initial_damping)
+        delta = np.zeros((frames, self.n))
+        for _ in range(cfg.per_frame_steps):
+            self._frame_terms(targets, p, rot, q, True, work)
+            cost = work["cost"].copy()
+            frozen = self._at_limit(work["grad"], q)
+            kernel.solve_frame_blocks(work["hess"], work["grad"], damping, self.absolute_damping, frozen, delta)
+            cand_p, cand_rot, cand_q = self._step(p, rot, q, delta)
+            self._frame_terms(targets, cand_p, cand_rot, cand_q, False, work)
+            better = work["cost"] < cost
+            p = np.where(better[:, None], cand_p, p)
+            rot = np.where(better[:, None, None], cand_rot, rot)
+            q = np.where(better[:, None], cand_q, q)
+            damping = np.where(better, np.maximum(damping / 3.0, 1e-7), damping * 10.0)
+        return p, rot, q
+
+    def _at_limit(self, grad: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """(T, n) unknowns to hold: joints at a limit whose descent direction points outward."""
+        g_dof = grad[:, 6:]
+        held = np.zeros(grad.shape, dtype=bool)
+        held[:, 6:] = ((q <= self.lower + 1e-9) & (g_dof > 0.0)) | ((q >= self.upper - 1e-9) & (g_dof < 0.0))
+        return held
+
+    def _factorise(self, work: dict[str, np.ndarray], grad: np.ndarray, q: np.ndarray, damping: float):
+        """Banded Cholesky factor of the damped Gauss-Newton matrix, and the frozen unknowns.
+
+        Projected Newton: joints at a limit whose descent direction points outward are held
+        fixed (clipping them after a free step makes the step worse than the model predicts,
+        and LM would then reject it and raise the damping).
+        """
+        system = self._assemble(work)
+        frozen = self._at_limit(grad, q)[:, self.solved]
+        frozen = np.flatnonzero(frozen).astype(np.int64)  # flat indices into the solved unknowns
+        kernel.freeze_variables(system.ab, system.u, np.zeros(system.ab.shape[1]), frozen)
+        diag = system.ab[system.u].copy()
+        floor = np.tile(self.absolute_damping[self.solved], system.frames)
+        for _attempt in range(8):
+            system.ab[system.u] = diag * (1.0 + damping) + floor
+            factor, info = lapack.dpbtrf(system.ab, lower=0, overwrite_ab=0)
+            if info == 0:
+                return factor, frozen, damping
+            damping *= 10.0  # not positive definite: damp more
+        return None, frozen, damping
 
     def _step(self, p, rot, q, delta):
         p_new = p + delta[:, 0:3]
@@ -232,7 +292,7 @@ class TeacherSolver:
         # One BLAS thread: these per-frame matrices are small, and OpenBLAS threads only spin
         # (measured 0.60 s CPU with 1 thread vs 1.15 s with 2, same wall time); the parallelism
         # is across robots, one process each (teacher.batch).
-        with threadpool_limits(1):
+        with _thread_pools().limit(limits=1):
             return self._solve(targets)
 
     def _solve(self, targets: TeacherTargets) -> RobotTrajectory:
@@ -240,32 +300,47 @@ class TeacherSolver:
         p, rot, q = self._initial_state(targets)
         q = np.clip(q, self.lower, self.upper)
         damping = cfg.initial_damping
-        cost, system, grad = self._evaluate(targets, p, rot, q, build=True)
-        for _ in range(cfg.iterations):
-            diag = system.ab[system.u].copy()
-            accepted = False
-            for _attempt in range(6):
-                system.ab[system.u] = diag * (1.0 + damping) + 1e-9
-                try:
-                    delta = solveh_banded(system.ab, -grad.ravel(), check_finite=False).reshape(len(p), self.n)
-                except LinAlgError:
-                    damping *= 10.0
-                    continue
-                candidate = self._step(p, rot, q, delta)
-                # Build the next system right away: a step is almost always accepted, so this
-                # saves a separate cost-only pass per iteration.
-                new_cost, new_system, new_grad = self._evaluate(targets, *candidate, build=True)
-                if new_cost < cost:
-                    accepted = True
+        work = self._workspace(len(p))
+        p, rot, q = self._per_frame_start(targets, p, rot, q, work)
+        cost, grad = self._evaluate(targets, p, rot, q, build=True, work=work)
+        factor, frozen, reuses, factorisations, accepted = None, np.zeros(0, dtype=np.int64), 0, 0, 0
+        for _ in range(cfg.max_steps):
+            if factor is None:
+                if factorisations == cfg.max_factorisations:
                     break
-                damping *= 10.0
-            if not accepted:
-                break
+                factor, frozen, damping = self._factorise(work, grad, q, damping)
+                reuses, factorisations = 0, factorisations + 1
+                if factor is None:
+                    break
+            flat_grad = grad[:, self.solved].ravel()  # a copy: grad itself is kept
+            flat_grad[frozen] = 0.0
+            solved_delta, _info = lapack.dpbtrs(factor, -flat_grad, lower=0)
+            delta = np.zeros((len(p), self.n))
+            delta[:, self.solved] = solved_delta.reshape(len(p), len(self.solved))
+            candidate = self._step(p, rot, q, delta)
+            new_cost = self._evaluate(targets, *candidate, build=False, work=work)[0]
+
+            if not new_cost < cost:
+                # A stale factor is refreshed at the same damping; a fresh one that still
+                # fails gets more damping (Levenberg-Marquardt).
+                if reuses == 0:
+                    damping *= 10.0
+                factor = None
+                continue
             improvement = (cost - new_cost) / max(cost, 1e-12)
-            (p, rot, q), cost, system, grad = candidate, new_cost, new_system, new_grad
-            damping = max(damping / 3.0, 1e-7)
+            p, rot, q = candidate
+            accepted += 1
             if improvement < cfg.tolerance:
+                cost = new_cost
                 break
+            cost, grad = self._evaluate(targets, p, rot, q, build=True, work=work)
+            reuses += 1
+            # Far from the optimum the Jacobians change a lot per step, so the first steps each
+            # get a fresh factor; near it one factor serves several steps (a chord method:
+            # one triangular solve instead of a banded Cholesky per step).
+            if accepted < cfg.fresh_steps or reuses > cfg.factor_reuse:
+                factor = None
+                damping = max(damping / 3.0, 1e-7)
         error = np.linalg.norm(self.tracked_positions(p, rot, q) - targets.positions, axis=-1).mean(axis=1)
         return RobotTrajectory(
             robot=self.robot.name, fps=targets.fps, root_pos=p, root_quat_wxyz=geo.matrix_to_quat_wxyz(rot),

@@ -9,6 +9,8 @@ from adamorph.motion.load import load_motion
 from adamorph.motion.skeleton import NUM_BODY_JOINTS
 from adamorph.robots.registry import get_robot
 from adamorph.teacher import TeacherSolver, build_targets, retarget_with_teacher
+from adamorph.robots.kinematics import jacobians
+from adamorph.teacher import kernel
 from adamorph.teacher.solver import _Banded
 from tests.conftest import RUN, WALK_NORMAL
 
@@ -20,10 +22,9 @@ def test_banded_assembly_equals_dense():
     dense = np.zeros((frames * n, frames * n))
     diag = rng.normal(size=(frames, n, n))
     diag = diag + np.swapaxes(diag, 1, 2)
-    system.add_diagonal_blocks(diag)
     pairs = np.array([0, 2, 3])
     cross = rng.normal(size=(3, n, n))
-    system.add_next_blocks(pairs, cross)
+    kernel.scatter_blocks(np.triu(diag), pairs, cross, np.arange(n), system.ab, system.u)
     band1, band2 = rng.normal(size=(frames - 1, n)), rng.normal(size=(frames - 2, n))
     system.add_band(1, band1)
     system.add_band(2, band2)
@@ -39,6 +40,47 @@ def test_banded_assembly_equals_dense():
     for i in range(frames * n):
         for j in range(i, min(frames * n, i + u + 1)):
             assert system.ab[u + i - j, j] == pytest.approx(dense[i, j])
+
+
+@pytest.mark.parametrize("name", ["unitree_g1", "fourier_gr1t2", "robotis_op3"])
+def test_compiled_normal_equations_equal_numpy_jacobians(name):
+    """The compiled per-frame kernel against a dense NumPy build from ``kinematics.jacobians``."""
+    clip = load_motion(WALK_NORMAL)
+    robot = get_robot(name)
+    targets = build_targets(clip, robot)
+    targets.contacts[:] = False  # per-frame terms only (sliding is checked by the solve tests)
+    solver = TeacherSolver(robot)
+    p, rot, q = solver._initial_state(targets)
+    rng = np.random.default_rng(1)
+    q = np.clip(q + rng.normal(scale=0.3, size=q.shape), solver.lower, solver.upper)
+    p = p + rng.normal(scale=0.05, size=p.shape)
+    p[:5, 2] -= 0.9  # push some frames' feet below the ground
+    work = solver._workspace(len(p))
+    solver._evaluate(targets, p, rot, q, build=True, work=work)
+    fk = robot.fk_full(p, geo.matrix_to_quat_wxyz(rot), q)
+    ids = np.concatenate([robot.map_body_ids, solver.foot_ids])
+    jp, jr = jacobians(robot.tree, fk, ids, np.concatenate([solver.tracked_points, solver.foot_points]))
+    m = len(robot.map_body_ids)
+    body_rot = fk.body_rot[:, robot.map_body_ids]
+    e_pos = fk.body_pos[:, robot.map_body_ids] + np.einsum("tmij,mj->tmi", body_rot, solver.tracked_points) \
+        - targets.positions
+    e_rot = geo.so3_log(body_rot @ np.swapaxes(targets.rotations, -1, -2))
+    z = (fk.body_pos[:, solver.foot_ids] + np.einsum("tkij,kj->tki", fk.body_rot[:, solver.foot_ids],
+                                                     solver.foot_points))[..., 2]
+    w_z = solver.config.ground_weight * (z < 0)
+    w_z_model = solver.config.ground_weight * (z < solver.config.ground_model_margin)
+    hess = (np.einsum("tmin,m,tmik->tnk", jp[:, :m], solver.w_pos, jp[:, :m])
+            + np.einsum("tmin,m,tmik->tnk", jr[:, :m], solver.w_rot, jr[:, :m])
+            + np.einsum("tcn,tc,tck->tnk", jp[:, m:, 2], w_z_model, jp[:, m:, 2]))
+    grad = (np.einsum("tmin,m,tmi->tn", jp[:, :m], solver.w_pos, e_pos)
+            + np.einsum("tmin,m,tmi->tn", jr[:, :m], solver.w_rot, e_rot)
+            + np.einsum("tcn,tc,tc->tn", jp[:, m:, 2], w_z, z))
+    dof = np.arange(6, solver.n)
+    hess[:, dof, dof] += solver.config.posture_weight
+    grad[:, 6:] += solver.config.posture_weight * (q - solver.posture)
+    np.testing.assert_allclose(work["hess"], np.triu(hess), atol=1e-9 * np.abs(hess).max())
+    np.testing.assert_allclose(work["grad"], grad, atol=1e-9 * np.abs(grad).max())
+    np.testing.assert_allclose(work["keypoint_error"], np.linalg.norm(e_pos, axis=-1).mean(axis=1), atol=1e-12)
 
 
 @pytest.fixture(scope="module")

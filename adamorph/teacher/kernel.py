@@ -1,0 +1,440 @@
+r"""Compiled per-frame kernels of the teacher's Gauss-Newton system (numba).
+
+Why compiled: per frame the problem is small (tens of bodies, n = 6 + N <= 50 unknowns) and
+*sparse*: a foot's Jacobian touches the root and its own leg, about a third of the columns. The
+NumPy version (``kinematics.jacobians`` + a dense batched J^T W J) spends its time on array
+temporaries and on the zero columns; one loop per frame that walks each tracked point's own
+chain and accumulates only the non-zero products is measured 6-10x faster here (see
+``benchmarks/teacher.py``). The maths is the same as ``adamorph.robots.kinematics`` (tests check
+the compiled FK and Jacobian-based normal equations against it to 1e-9).
+
+Conventions (as in ``solver.py``): unknowns per frame ``[dp (3), dw (3, world frame), dq (N)]``;
+root update R <- exp(dw) R; rotation residual log(R_b R*_b^T) with the world angular Jacobian
+(the Gauss-Newton approximation that ignores the right Jacobian of log).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from adamorph import geometry as geo
+from adamorph.robots.tree import HINGE, KinematicTree
+
+
+@dataclass(frozen=True)
+class CompiledTree:
+    """The kinematic tree as flat arrays, plus each tracked point's non-zero Jacobian columns."""
+
+    parent: np.ndarray  # (nbody,) int64
+    body_pos: np.ndarray  # (nbody, 3)
+    body_rot: np.ndarray  # (nbody, 3, 3) rotation relative to the parent
+    joint_start: np.ndarray  # (nbody,) first dof index of the body's joints
+    joint_end: np.ndarray  # (nbody,) one past the last
+    joint_hinge: np.ndarray  # (N,) bool
+    joint_axis: np.ndarray  # (N, 3) body frame
+    joint_anchor: np.ndarray  # (N, 3) body frame
+    joint_ref: np.ndarray  # (N,)
+    root_body: int
+    column_ptr: np.ndarray  # (P + 1,) CSR over the tracked points (mapped bodies, then feet)
+    columns: np.ndarray  # state columns (0..5 root, 6 + k dof k) each point depends on
+
+
+def compile_tree(tree: KinematicTree, point_bodies: np.ndarray) -> CompiledTree:
+    """Flatten the tree; each point's columns come out sorted (the kernels rely on it)."""
+    starts = np.zeros(tree.nbody, dtype=np.int64)
+    ends = np.zeros(tree.nbody, dtype=np.int64)
+    for b, joints in enumerate(tree.body_joints):
+        if joints:
+            if list(joints) != list(range(joints[0], joints[0] + len(joints))):
+                raise ValueError(f"body {tree.body_names[b]}: joints are not contiguous dofs")
+            starts[b], ends[b] = joints[0], joints[0] + len(joints)
+    ptr, cols = [0], []
+    for b in point_bodies:
+        own = ([0, 1, 2, 3, 4, 5] if tree.under_root[b] else []) + [6 + k for k in np.flatnonzero(tree.ancestor[b])]
+        cols.extend(own)
+        ptr.append(len(cols))
+    return CompiledTree(
+        parent=tree.parent.astype(np.int64), body_pos=np.ascontiguousarray(tree.body_pos, dtype=np.float64),
+        body_rot=geo.quat_wxyz_to_matrix(np.asarray(tree.body_quat, dtype=np.float64)),
+        joint_start=starts, joint_end=ends, joint_hinge=np.asarray(tree.joint_type == HINGE),
+        joint_axis=np.ascontiguousarray(tree.joint_axis, dtype=np.float64),
+        joint_anchor=np.ascontiguousarray(tree.joint_anchor, dtype=np.float64),
+        joint_ref=np.asarray(tree.joint_ref, dtype=np.float64), root_body=int(tree.root_body),
+        column_ptr=np.asarray(ptr, dtype=np.int64), columns=np.asarray(cols, dtype=np.int64))
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def _log_so3(m: np.ndarray, out: np.ndarray) -> None:
+    """Rotation vector of a rotation matrix (robust at 0 and pi)."""
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    c = min(1.0, max(-1.0, 0.5 * (tr - 1.0)))
+    vx, vy, vz = m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]
+    angle = np.arccos(c)
+    if angle < 1e-6:
+        out[0], out[1], out[2] = 0.5 * vx, 0.5 * vy, 0.5 * vz
+    elif angle < np.pi - 1e-4:
+        k = angle / (2.0 * np.sin(angle))
+        out[0], out[1], out[2] = k * vx, k * vy, k * vz
+    else:  # near pi: axis from the largest diagonal of (R + I) / 2
+        d0, d1, d2 = m[0, 0], m[1, 1], m[2, 2]
+        if d0 >= d1 and d0 >= d2:
+            x = np.sqrt(max(0.0, 0.5 * (d0 + 1.0)))
+            y, z = (m[0, 1] + m[1, 0]) / (4.0 * x), (m[0, 2] + m[2, 0]) / (4.0 * x)
+        elif d1 >= d2:
+            y = np.sqrt(max(0.0, 0.5 * (d1 + 1.0)))
+            x, z = (m[0, 1] + m[1, 0]) / (4.0 * y), (m[1, 2] + m[2, 1]) / (4.0 * y)
+        else:
+            z = np.sqrt(max(0.0, 0.5 * (d2 + 1.0)))
+            x, y = (m[0, 2] + m[2, 0]) / (4.0 * z), (m[1, 2] + m[2, 1]) / (4.0 * z)
+        if x * vx + y * vy + z * vz < 0.0:
+            x, y, z = -x, -y, -z
+        norm = np.sqrt(x * x + y * y + z * z)
+        out[0], out[1], out[2] = angle * x / norm, angle * y / norm, angle * z / norm
+
+
+@numba.njit(cache=True, nogil=True)
+def _frame_fk(parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor, root_body,
+              root_p, root_r, q, bpos, brot, axis_w, anchor_w):
+    """FK of one frame (q relative to joint_ref) into bpos (nb,3), brot (nb,3,3), axis_w, anchor_w."""
+    nb = parent.shape[0]
+    tmp = np.empty((3, 3))
+    for b in range(nb):
+        if b == 0:
+            for i in range(3):
+                bpos[0, i] = 0.0
+                for j in range(3):
+                    brot[0, i, j] = 1.0 if i == j else 0.0
+            continue
+        if b == root_body:
+            for i in range(3):
+                bpos[b, i] = root_p[i]
+                for j in range(3):
+                    brot[b, i, j] = root_r[i, j]
+            continue
+        pb = parent[b]
+        for i in range(3):
+            bpos[b, i] = bpos[pb, i] + brot[pb, i, 0] * body_pos[b, 0] + brot[pb, i, 1] * body_pos[b, 1] \
+                + brot[pb, i, 2] * body_pos[b, 2]
+            for j in range(3):
+                brot[b, i, j] = brot[pb, i, 0] * body_rot[b, 0, j] + brot[pb, i, 1] * body_rot[b, 1, j] \
+                    + brot[pb, i, 2] * body_rot[b, 2, j]
+        for k in range(joint_start[b], joint_end[b]):
+            ax, ay, az = joint_axis[k, 0], joint_axis[k, 1], joint_axis[k, 2]
+            for i in range(3):
+                axis_w[k, i] = brot[b, i, 0] * ax + brot[b, i, 1] * ay + brot[b, i, 2] * az
+                anchor_w[k, i] = bpos[b, i] + brot[b, i, 0] * joint_anchor[k, 0] + brot[b, i, 1] * joint_anchor[k, 1] \
+                    + brot[b, i, 2] * joint_anchor[k, 2]
+            if joint_hinge[k]:
+                s, c1 = np.sin(q[k]), 1.0 - np.cos(q[k])
+                # Rodrigues: rot = I + s K + (1 - c) K^2 for the body-frame axis.
+                rj00 = 1.0 - c1 * (ay * ay + az * az)
+                rj11 = 1.0 - c1 * (ax * ax + az * az)
+                rj22 = 1.0 - c1 * (ax * ax + ay * ay)
+                rj01, rj10 = -s * az + c1 * ax * ay, s * az + c1 * ax * ay
+                rj02, rj20 = s * ay + c1 * ax * az, -s * ay + c1 * ax * az
+                rj12, rj21 = -s * ax + c1 * ay * az, s * ax + c1 * ay * az
+                for i in range(3):
+                    r0, r1, r2 = brot[b, i, 0], brot[b, i, 1], brot[b, i, 2]
+                    tmp[i, 0] = r0 * rj00 + r1 * rj10 + r2 * rj20
+                    tmp[i, 1] = r0 * rj01 + r1 * rj11 + r2 * rj21
+                    tmp[i, 2] = r0 * rj02 + r1 * rj12 + r2 * rj22
+                for i in range(3):
+                    for j in range(3):
+                        brot[b, i, j] = tmp[i, j]
+                for i in range(3):
+                    bpos[b, i] = anchor_w[k, i] - (brot[b, i, 0] * joint_anchor[k, 0] + brot[b, i, 1] * joint_anchor[k, 1]
+                                                   + brot[b, i, 2] * joint_anchor[k, 2])
+            else:
+                for i in range(3):
+                    bpos[b, i] += axis_w[k, i] * q[k]
+
+
+@numba.njit(cache=True, nogil=True)
+def _point_jacobian(x, root_pos, cols, c0, c1, joint_hinge, axis_w, anchor_w, jac):
+    """Position Jacobian columns (3, ncols) of world point x for the columns cols[c0:c1]."""
+    for c in range(c0, c1):
+        col = cols[c]
+        out = c - c0
+        if col < 3:
+            for i in range(3):
+                jac[i, out] = 1.0 if i == col else 0.0
+        elif col < 6:
+            # d x / d w_col = e_col x (x - root)
+            rx, ry, rz = x[0] - root_pos[0], x[1] - root_pos[1], x[2] - root_pos[2]
+            if col == 3:
+                jac[0, out], jac[1, out], jac[2, out] = 0.0, -rz, ry
+            elif col == 4:
+                jac[0, out], jac[1, out], jac[2, out] = rz, 0.0, -rx
+            else:
+                jac[0, out], jac[1, out], jac[2, out] = -ry, rx, 0.0
+        else:
+            k = col - 6
+            a0, a1, a2 = axis_w[k, 0], axis_w[k, 1], axis_w[k, 2]
+            if joint_hinge[k]:
+                d0, d1, d2 = x[0] - anchor_w[k, 0], x[1] - anchor_w[k, 1], x[2] - anchor_w[k, 2]
+                jac[0, out], jac[1, out], jac[2, out] = a1 * d2 - a2 * d1, a2 * d0 - a0 * d2, a0 * d1 - a1 * d0
+            else:
+                jac[0, out], jac[1, out], jac[2, out] = a0, a1, a2
+
+
+@numba.njit(cache=True, nogil=True)
+def _accumulate(jac, res, w, cols, c0, c1, hess, grad):
+    """hess[cols, cols] += w J^T J (upper triangle), grad[cols] += w J^T r, for 3 rows."""
+    m = c1 - c0
+    for a in range(m):
+        ca = cols[c0 + a]
+        grad[ca] += w * (jac[0, a] * res[0] + jac[1, a] * res[1] + jac[2, a] * res[2])
+        for b in range(a, m):  # columns are sorted, so (ca, cb) is in the upper triangle
+            hess[ca, cols[c0 + b]] += w * (jac[0, a] * jac[0, b] + jac[1, a] * jac[1, b] + jac[2, a] * jac[2, b])
+
+
+@numba.njit(cache=True, nogil=True)
+def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
+                    joint_ref, root_body, column_ptr, columns,
+                    root_p, root_r, dof, map_ids, points, w_pos, w_rot, target_pos, target_rot,
+                    foot_ids, foot_points, planted, ground_w, ground_margin, contact_w, posture_w, posture,
+                    cost, hess, grad, foot_xy, foot_jxy, keypoint_error):
+    """Per-frame cost terms (tracking, ground, contact height, posture) and, if build, the
+    frame's normal-matrix block (upper triangle), gradient and the feet's xy Jacobians.
+
+    cost (T,) is overwritten; hess (T,n,n), grad (T,n), foot_jxy (T,4,2,n) are zeroed here.
+    """
+    frames = root_p.shape[0]
+    nb, ndof = parent.shape[0], joint_ref.shape[0]
+    n = 6 + ndof
+    num_mapped = map_ids.shape[0]
+    bpos = np.empty((nb, 3))
+    brot = np.empty((nb, 3, 3))
+    axis_w = np.zeros((max(ndof, 1), 3))
+    anchor_w = np.zeros((max(ndof, 1), 3))
+    qrel = np.empty(max(ndof, 1))
+    jac = np.empty((3, n))
+    x = np.empty(3)
+    res = np.empty(3)
+    err = np.empty((3, 3))
+    rot_res = np.empty(3)
+    for t in range(frames):
+        for k in range(ndof):
+            qrel[k] = dof[t, k] - joint_ref[k]
+        _frame_fk(parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
+                  root_body, root_p[t], root_r[t], qrel, bpos, brot, axis_w, anchor_w)
+        root_pos = bpos[root_body]
+        total = 0.0
+        kp = 0.0
+        if build:
+            grad[t, :] = 0.0
+            hess[t, :, :] = 0.0
+        for m in range(num_mapped):
+            b = map_ids[m]
+            for i in range(3):
+                x[i] = bpos[b, i] + brot[b, i, 0] * points[m, 0] + brot[b, i, 1] * points[m, 1] \
+                    + brot[b, i, 2] * points[m, 2]
+                res[i] = x[i] - target_pos[t, m, i]
+            sq = res[0] * res[0] + res[1] * res[1] + res[2] * res[2]
+            kp += np.sqrt(sq)
+            total += w_pos[m] * sq
+            # rotation residual log(R_b R*^T)
+            for i in range(3):
+                for j in range(3):
+                    err[i, j] = brot[b, i, 0] * target_rot[t, m, j, 0] + brot[b, i, 1] * target_rot[t, m, j, 1] \
+                        + brot[b, i, 2] * target_rot[t, m, j, 2]
+            _log_so3(err, rot_res)
+            total += w_rot[m] * (rot_res[0] ** 2 + rot_res[1] ** 2 + rot_res[2] ** 2)
+            if build:
+                c0, c1 = column_ptr[m], column_ptr[m + 1]
+                _point_jacobian(x, root_pos, columns, c0, c1, joint_hinge, axis_w, anchor_w, jac)
+                _accumulate(jac, res, w_pos[m], columns, c0, c1, hess[t], grad[t])
+                if w_rot[m] > 0.0:
+                    for c in range(c0, c1):
+                        col = columns[c]
+                        out = c - c0
+                        if col < 3:
+                            jac[0, out], jac[1, out], jac[2, out] = 0.0, 0.0, 0.0
+                        elif col < 6:
+                            for i in range(3):
+                                jac[i, out] = 1.0 if i == col - 3 else 0.0
+                        else:
+                            k = col - 6
+                            for i in range(3):
+                                jac[i, out] = axis_w[k, i] if joint_hinge[k] else 0.0
+                    _accumulate(jac, rot_res, w_rot[m], columns, c0, c1, hess[t], grad[t])
+        keypoint_error[t] = kp / max(num_mapped, 1)
+        for f in range(foot_ids.shape[0]):
+            b = foot_ids[f]
+            for i in range(3):
+                x[i] = bpos[b, i] + brot[b, i, 0] * foot_points[f, 0] + brot[b, i, 1] * foot_points[f, 1] \
+                    + brot[b, i, 2] * foot_points[f, 2]
+            foot_xy[t, f, 0], foot_xy[t, f, 1] = x[0], x[1]
+            z = x[2]
+            wz = (ground_w if z < 0.0 else 0.0) + (contact_w if planted[t, f] else 0.0)
+            total += wz * z * z
+            # The ground penalty switches on at z = 0: a Gauss-Newton model that leaves it out for
+            # points just above the ground lets a step push them through, and LM rejects it. So
+            # the model (not the cost) already holds points within ground_margin (metres) of it.
+            wz_model = (ground_w if z < ground_margin else 0.0) + (contact_w if planted[t, f] else 0.0)
+            if build:
+                c0, c1 = column_ptr[num_mapped + f], column_ptr[num_mapped + f + 1]
+                _point_jacobian(x, root_pos, columns, c0, c1, joint_hinge, axis_w, anchor_w, jac)
+                for c in range(n):
+                    foot_jxy[t, f, 0, c] = 0.0
+                    foot_jxy[t, f, 1, c] = 0.0
+                for c in range(c0, c1):
+                    col = columns[c]
+                    foot_jxy[t, f, 0, col] = jac[0, c - c0]
+                    foot_jxy[t, f, 1, col] = jac[1, c - c0]
+                if wz_model > 0.0:
+                    for a in range(c0, c1):
+                        ca = columns[a]
+                        grad[t, ca] += wz * jac[2, a - c0] * z
+                        for bb in range(a, c1):
+                            hess[t, ca, columns[bb]] += wz_model * jac[2, a - c0] * jac[2, bb - c0]
+        for k in range(ndof):
+            d = dof[t, k] - posture[k]
+            total += posture_w * d * d
+            if build:
+                hess[t, 6 + k, 6 + k] += posture_w
+                grad[t, 6 + k] += posture_w * d
+        cost[t] = total
+
+
+@numba.njit(cache=True, nogil=True)
+def add_sliding(pairs, planted, weight, foot_xy, foot_jxy, column_ptr, columns, first_foot, hess, grad, next_blocks):
+    """Planted-foot sliding xy_c(t+1) - xy_c(t) for each frame pair k in ``pairs`` (both frames
+    planted). Adds to hess/grad of both frames (upper triangles) and writes the coupling block
+    next_blocks[k] = -J(t)^T W J(t+1). Only each foot point's own Jacobian columns (CSR entry
+    first_foot + f) are visited. Returns the sliding cost."""
+    n = hess.shape[1]
+    total = 0.0
+    for idx in range(pairs.shape[0]):
+        t = pairs[idx]
+        blk = next_blocks[idx]
+        for i in range(n):
+            for j in range(n):
+                blk[i, j] = 0.0
+        for f in range(foot_xy.shape[1]):
+            if not (planted[t, f] and planted[t + 1, f]):
+                continue
+            c0, c1 = column_ptr[first_foot + f], column_ptr[first_foot + f + 1]
+            for ax in range(2):
+                r = foot_xy[t + 1, f, ax] - foot_xy[t, f, ax]
+                total += weight * r * r
+                a = foot_jxy[t + 1, f, ax]
+                b = foot_jxy[t, f, ax]
+                for ia in range(c0, c1):
+                    i = columns[ia]
+                    ai, bi = weight * a[i], weight * b[i]
+                    grad[t + 1, i] += ai * r
+                    grad[t, i] -= bi * r
+                    for ja in range(c0, c1):
+                        j = columns[ja]
+                        if j >= i:
+                            hess[t + 1, i, j] += ai * a[j]
+                            hess[t, i, j] += bi * b[j]
+                        blk[i, j] -= bi * a[j]
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
+def sliding_cost(planted, weight, foot_xy):
+    total = 0.0
+    for t in range(foot_xy.shape[0] - 1):
+        for f in range(foot_xy.shape[1]):
+            if planted[t, f] and planted[t + 1, f]:
+                for ax in range(2):
+                    r = foot_xy[t + 1, f, ax] - foot_xy[t, f, ax]
+                    total += weight * r * r
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
+def scatter_blocks(hess, pairs, next_blocks, solved, ab, u):
+    """Diagonal blocks (upper triangles of hess) and the (t, t+1) coupling blocks, restricted to
+    the ``solved`` unknowns (indices into a frame's n), into LAPACK upper banded storage of
+    block size m = len(solved): A[i, j] (i <= j) lives at ab[u + i - j, j]."""
+    frames, m = hess.shape[0], solved.shape[0]
+    for t in range(frames):
+        base = t * m
+        for j in range(m):  # column-major ab: walk down each column
+            sj = solved[j]
+            for i in range(j + 1):
+                ab[u + i - j, base + j] += hess[t, solved[i], sj]
+    for idx in range(pairs.shape[0]):
+        t = pairs[idx]
+        rows, cols = t * m, (t + 1) * m
+        blk = next_blocks[idx]
+        for j in range(m):
+            sj = solved[j]
+            for i in range(m):
+                ab[u + rows + i - cols - j, cols + j] += blk[solved[i], sj]
+
+
+@numba.njit(cache=True, nogil=True)
+def freeze_variables(ab, u, grad, variables):
+    """Decouple the given unknowns (rows/columns of the banded matrix become identity, their
+    gradient zero) so the Newton step leaves them where they are: joints held at a limit."""
+    size = ab.shape[1]
+    for v in variables:
+        for j in range(v + 1, min(size, v + u + 1)):
+            ab[u + v - j, j] = 0.0
+        for i in range(max(0, v - u), v):
+            ab[u + i - v, v] = 0.0
+        ab[u, v] = 1.0
+        grad[v] = 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def solve_frame_blocks(hess, grad, damping, floor, frozen, delta):
+    """Per-frame damped Gauss-Newton steps, every frame on its own (no temporal coupling):
+    (H_t + damping_t diag(H_t) + diag(floor)) delta_t = -g_t, with ``frozen`` (T, n) unknowns
+    held. hess holds upper triangles. Dense Cholesky per frame (n <= ~50, ~n^3/6 flops)."""
+    frames, n = hess.shape[0], hess.shape[1]
+    a = np.empty((n, n))
+    y = np.empty(n)
+    for t in range(frames):
+        for i in range(n):
+            for j in range(i, n):
+                a[i, j] = hess[t, i, j]
+            a[i, i] = a[i, i] * (1.0 + damping[t]) + floor[i]
+            y[i] = -grad[t, i]
+        for i in range(n):
+            if frozen[t, i]:
+                for j in range(i, n):
+                    a[i, j] = 0.0
+                for j in range(i):
+                    a[j, i] = 0.0
+                a[i, i] = 1.0
+                y[i] = 0.0
+        ok = True
+        for j in range(n):  # upper Cholesky A = U^T U, U stored in a's upper triangle
+            s = a[j, j]
+            for k in range(j):
+                s -= a[k, j] * a[k, j]
+            if s <= 0.0:
+                ok = False
+                break
+            d = np.sqrt(s)
+            a[j, j] = d
+            for i in range(j + 1, n):
+                s = a[j, i]
+                for k in range(j):
+                    s -= a[k, j] * a[k, i]
+                a[j, i] = s / d
+        if not ok:
+            for i in range(n):
+                delta[t, i] = 0.0
+            continue
+        for i in range(n):  # U^T z = y
+            s = y[i]
+            for k in range(i):
+                s -= a[k, i] * y[k]
+            y[i] = s / a[i, i]
+        for i in range(n - 1, -1, -1):  # U x = z
+            s = y[i]
+            for k in range(i + 1, n):
+                s -= a[i, k] * y[k]
+            y[i] = s / a[i, i]
+        for i in range(n):
+            delta[t, i] = y[i]
