@@ -44,7 +44,7 @@ class TeacherConfig:
     contact_height_weight: float = 5.0
     contact_slide_weight: float = 200.0  # 1 mm/frame of planted-foot slip costs like 1.4 cm of tracking error
     velocity_weight: float = 1e-3
-    acceleration_weight: float = 0.2  # joint positions (rad / frame^2)
+    acceleration_weight: float = 0.1  # joint positions (rad / frame^2); lower tracks the rhythm better, higher is smoother
     root_acceleration_weight: float = 50.0  # root position (m / frame^2); keeps contact switches smooth
     root_rotation_acceleration_weight: float = 5.0
     posture_weight: float = 1e-4
@@ -54,7 +54,7 @@ class TeacherConfig:
     max_factorisations: int = 8  # banded Cholesky factorisations (the expensive part of a step)
     fresh_steps: int = 5  # the first steps each get a fresh factorisation ...
     factor_reuse: int = 2  # ... later ones reuse one factor for this many extra steps
-    tolerance: float = 2e-3  # stop when the cost drops by less than this fraction
+    tolerance: float = 5e-3  # stop when a step lowers the cost by less than this fraction
     initial_damping: float = 1e-3
 
 
