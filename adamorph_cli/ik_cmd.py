@@ -41,8 +41,11 @@ def print_metrics(console: Console, table: dict[str, dict[str, float]], title: s
               help="HDF5 with robots/<name>/root_pos, root_quat_wxyz, dof_pos (+ joint names, ranges).")
 @click.option("--fps", default=30.0, show_default=True, help="Frame rate when SOURCE is BVH/npz.")
 @click.option("--workers", type=int, default=None, help="Processes (default: one per CPU core).")
+@click.option("--avoid-self-collision", is_flag=True,
+              help="Push penetrating body pairs (arms vs torso/hips, foot vs foot) apart with MuJoCo "
+                   "contacts. About 5-10x slower; fewer self-collision frames.")
 def ik(source: Path, robot_names: tuple[str, ...], output: Path | None, h5_path: Path | None, fps: float,
-       workers: int | None) -> None:
+       workers: int | None, avoid_self_collision: bool) -> None:
     """Retarget a clip onto robots with the optimisation teacher (whole-clip Levenberg-Marquardt).
 
     SOURCE is an MCAP from `adamorph convert`, or a BVH / AMASS npz file (converted on the fly).
@@ -52,12 +55,14 @@ def ik(source: Path, robot_names: tuple[str, ...], output: Path | None, h5_path:
     Examples:
       adamorph ik out/bandai_walk_normal.mcap --robots all -o out/walk_robots.mcap --h5 out/walk.h5
       adamorph ik examples/data/bandai_run_normal.bvh --robots unitree_g1,booster_t1 --h5 run.h5
+      adamorph ik examples/data/bandai_wave_right_hand.bvh --robots unitree_h1 --h5 wave.h5 --avoid-self-collision
     """
     from adamorph.io.atomic import refuse_overwriting_inputs  # noqa: PLC0415 - heavy imports after --help
     from adamorph.io.hdf5 import write_robot_h5  # noqa: PLC0415
     from adamorph.label import load_human, metrics_table, output_attributes  # noqa: PLC0415
     from adamorph.motion.load import LoadOptions  # noqa: PLC0415
     from adamorph.teacher.batch import resolve_robot_names, run_teacher  # noqa: PLC0415
+    from adamorph.teacher.solver import SELF_COLLISION_WEIGHT, TeacherConfig  # noqa: PLC0415
 
     if output is None and h5_path is None:
         raise InputError("ik: give -o OUT.mcap and/or --h5 OUT.h5 (nothing would be written)")
@@ -75,7 +80,8 @@ def ik(source: Path, robot_names: tuple[str, ...], output: Path | None, h5_path:
     with Progress(TextColumn("teacher"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   TextColumn("{task.fields[name]}"), console=console, transient=True) as bar:
         task = bar.add_task("ik", total=len(names), name="")
-        results = run_teacher(clip, names, workers=workers,
+        config = TeacherConfig(self_collision_weight=SELF_COLLISION_WEIGHT if avoid_self_collision else 0.0)
+        results = run_teacher(clip, names, config, workers=workers,
                               progress=lambda n: bar.update(task, advance=1, name=n))
     table = metrics_table(clip, results)
     trajectories = [r.trajectory for r in results.values()]

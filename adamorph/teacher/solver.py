@@ -31,7 +31,11 @@ from adamorph import geometry as geo
 from adamorph.robots.robot import Robot
 from adamorph.robots.trajectory import RobotTrajectory
 from adamorph.teacher import kernel
+from adamorph.teacher.collisions import SelfCollisionTerm
 from adamorph.teacher.targets import TeacherTargets
+
+
+SELF_COLLISION_WEIGHT = 100.0  # `adamorph ik --avoid-self-collision` (measured: 126 -> 10 frames on G1's walk)
 
 
 @dataclass(frozen=True)
@@ -48,6 +52,7 @@ class TeacherConfig:
     root_acceleration_weight: float = 50.0  # root position (m / frame^2); keeps contact switches smooth
     root_rotation_acceleration_weight: float = 5.0
     posture_weight: float = 1e-4
+    self_collision_weight: float = 0.0  # > 0: push penetrating body pairs apart (MuJoCo contacts; slower)
     joint_step_damping: float = 1e-3  # added to the Gauss-Newton diagonal of every joint (per rad^2)
     per_frame_steps: int = 4  # frame-by-frame steps before the coupled solve (cheap start)
     max_steps: int = 20  # Gauss-Newton steps tried (rejected ones included)
@@ -149,6 +154,10 @@ class TeacherSolver:
         # smoothness, so their optimum is the default posture: they stay out of the coupled
         # solve, whose cost grows with the cube of the unknowns per frame.
         self.solved = np.union1d(np.arange(6), self.compiled.columns).astype(np.int64)
+        self.collisions = (SelfCollisionTerm(robot, config.self_collision_weight)
+                           if config.self_collision_weight > 0 else None)
+        if self.collisions is not None:
+            self.solved = np.arange(self.n)  # a collision can involve any joint
         # Body-frame points that track the SMPL joints (robot file, or a calibration in progress).
         self.tracked_points = robot.tracked_points if tracked_points is None else np.asarray(tracked_points)
         n = self.n
@@ -207,12 +216,16 @@ class TeacherSolver:
         if not build:
             cost += kernel.sliding_cost(planted, cfg.contact_slide_weight, work["foot_xy"])
             cost += float((self.w_smooth[0] * first**2).sum() + (self.w_smooth[1] * second**2).sum())
+            if self.collisions is not None:
+                cost += self.collisions.evaluate(p, rot, q, None, None)
             return cost, None
         sliding = planted[1:] & planted[:-1]
         work["pairs"] = np.flatnonzero(sliding.any(axis=1)).astype(np.int64)  # pair k couples frames k, k+1
         cost += kernel.add_sliding(work["pairs"], planted, cfg.contact_slide_weight, work["foot_xy"],
                                    work["foot_jxy"], c.column_ptr, c.columns, len(self.robot.map_body_ids),
                                    work["hess"], work["grad"], work["next_blocks"])
+        if self.collisions is not None:
+            cost += self.collisions.evaluate(p, rot, q, work["hess"], work["grad"])
         grad = work["grad"].copy()
         cost += _smoothness_gradient(self.w_smooth, first, second, grad)
         return cost, grad

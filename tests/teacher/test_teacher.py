@@ -11,7 +11,7 @@ from adamorph.robots.registry import get_robot
 from adamorph.teacher import TeacherSolver, build_targets, retarget_with_teacher
 from adamorph.robots.kinematics import jacobians
 from adamorph.teacher import kernel
-from adamorph.teacher.solver import _Banded
+from adamorph.teacher.solver import SELF_COLLISION_WEIGHT, TeacherConfig, _Banded
 from tests.conftest import RUN, WALK_NORMAL
 
 
@@ -137,3 +137,19 @@ def test_large_initial_yaw_does_not_break_it():
     rotated = retarget_with_teacher(turned, robot)
     assert rotated.keypoint_error_m.mean() < base.keypoint_error_m.mean() + 0.005
     np.testing.assert_allclose(rotated.dof_pos, base.dof_pos, atol=0.05)
+
+
+def test_self_collision_term_cuts_collision_frames(walk):
+    """H1's elbows pass through the torso when it copies the human's arm swing; the opt-in
+    collision term (MuJoCo contacts) must push them out without breaking the tracking."""
+    robot = get_robot("unitree_h1")
+    targets = build_targets(walk, robot)
+    plain = TeacherSolver(robot).solve(targets)
+    config = TeacherConfig(self_collision_weight=SELF_COLLISION_WEIGHT)
+    avoided = TeacherSolver(robot, config).solve(targets)
+    before = evaluate(walk, robot, plain, targets.contacts)
+    after = evaluate(walk, robot, avoided, targets.contacts)
+    assert before["self_collision_frames"] > 50
+    assert after["self_collision_frames"] < before["self_collision_frames"] / 4
+    assert after["limit_violations"] == 0
+    assert after["keypoint_error_mm"] < before["keypoint_error_mm"] * 1.2
