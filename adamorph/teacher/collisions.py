@@ -59,8 +59,8 @@ class SelfCollisionTerm:
 
     def evaluate(self, p: np.ndarray, rot: np.ndarray, q: np.ndarray, hess: np.ndarray | None,
                  grad: np.ndarray | None) -> float:
-        """Cost of all frames; with hess (T, n, n, upper triangles used) and grad (T, n) given,
-        adds the Gauss-Newton terms in the solver's coordinates [dp, dw (world), dq]."""
+        """Cost of all frames; adds the gradient to grad (T, n) and the Gauss-Newton matrix to
+        hess (T, n, n, upper triangles) when given, in the solver's coordinates [dp, dw (world), dq]."""
         quat = geo.matrix_to_quat_wxyz(rot)
         cost = 0.0
         n = 6 + len(self.dof_adr)
@@ -74,7 +74,7 @@ class SelfCollisionTerm:
                 if r >= 0.0:
                     continue
                 cost += self.weight * r * r
-                if hess is None:
+                if grad is None:
                     continue
                 normal = contact.frame[:3]  # from geom1 towards geom2
                 mujoco.mj_jac(self.model, self.data, self.jac_a, None, contact.pos, b1)
@@ -85,6 +85,7 @@ class SelfCollisionTerm:
                 # MuJoCo's free joint turns with a body-frame angular velocity; ours is world-frame.
                 row[3:6] = d_dist[root + 3:root + 6] @ rot[t].T
                 row[6:] = d_dist[self.dof_adr]
-                hess[t] += self.weight * np.triu(np.outer(row, row))
+                if hess is not None:
+                    hess[t] += self.weight * np.triu(np.outer(row, row))
                 grad[t] += self.weight * r * row
         return cost

@@ -181,12 +181,14 @@ def _point_jacobian(x, root_pos, cols, c0, c1, joint_hinge, axis_w, anchor_w, ja
 
 
 @numba.njit(cache=True, nogil=True)
-def _accumulate(jac, res, w, cols, c0, c1, hess, grad):
-    """hess[cols, cols] += w J^T J (upper triangle), grad[cols] += w J^T r, for 3 rows."""
+def _accumulate(jac, res, w, cols, c0, c1, hess, grad, with_hess):
+    """grad[cols] += w J^T r and (with_hess) hess[cols, cols] += w J^T J (upper triangle), for 3 rows."""
     m = c1 - c0
     for a in range(m):
         ca = cols[c0 + a]
         grad[ca] += w * (jac[0, a] * res[0] + jac[1, a] * res[1] + jac[2, a] * res[2])
+        if not with_hess:
+            continue
         for b in range(a, m):  # columns are sorted, so (ca, cb) is in the upper triangle
             hess[ca, cols[c0 + b]] += w * (jac[0, a] * jac[0, b] + jac[1, a] * jac[1, b] + jac[2, a] * jac[2, b])
 
@@ -197,10 +199,10 @@ def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, j
                     root_p, root_r, dof, map_ids, points, w_pos, w_rot, target_pos, target_rot,
                     foot_ids, foot_points, planted, ground_w, ground_margin, contact_w, posture_w, posture,
                     cost, hess, grad, foot_xy, foot_jxy, keypoint_error):
-    """Per-frame cost terms (tracking, ground, contact height, posture) and, if build, the
-    frame's normal-matrix block (upper triangle), gradient and the feet's xy Jacobians.
-
-    cost (T,) is overwritten; hess (T,n,n), grad (T,n), foot_jxy (T,4,2,n) are zeroed here.
+    """Per-frame cost terms (tracking, ground, contact height, posture); build = 1 adds the
+    gradient and the feet's xy Jacobians, build = 2 also the frame's normal-matrix block (upper
+    triangle). cost (T,) is overwritten; hess (T,n,n), grad (T,n), foot_jxy (T,4,2,n) are
+    zeroed here when they are built.
     """
     frames = root_p.shape[0]
     nb, ndof = parent.shape[0], joint_ref.shape[0]
@@ -224,9 +226,11 @@ def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, j
         root_pos = bpos[root_body]
         total = 0.0
         kp = 0.0
+        with_hess = build == 2
         if build:
             grad[t, :] = 0.0
-            hess[t, :, :] = 0.0
+            if with_hess:
+                hess[t, :, :] = 0.0
         for m in range(num_mapped):
             b = map_ids[m]
             for i in range(3):
@@ -246,7 +250,7 @@ def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, j
             if build:
                 c0, c1 = column_ptr[m], column_ptr[m + 1]
                 _point_jacobian(x, root_pos, columns, c0, c1, joint_hinge, axis_w, anchor_w, jac)
-                _accumulate(jac, res, w_pos[m], columns, c0, c1, hess[t], grad[t])
+                _accumulate(jac, res, w_pos[m], columns, c0, c1, hess[t], grad[t], with_hess)
                 if w_rot[m] > 0.0:
                     for c in range(c0, c1):
                         col = columns[c]
@@ -260,7 +264,7 @@ def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, j
                             k = col - 6
                             for i in range(3):
                                 jac[i, out] = axis_w[k, i] if joint_hinge[k] else 0.0
-                    _accumulate(jac, rot_res, w_rot[m], columns, c0, c1, hess[t], grad[t])
+                    _accumulate(jac, rot_res, w_rot[m], columns, c0, c1, hess[t], grad[t], with_hess)
         keypoint_error[t] = kp / max(num_mapped, 1)
         for f in range(foot_ids.shape[0]):
             b = foot_ids[f]
@@ -289,31 +293,34 @@ def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, j
                     for a in range(c0, c1):
                         ca = columns[a]
                         grad[t, ca] += wz * jac[2, a - c0] * z
+                        if not with_hess:
+                            continue
                         for bb in range(a, c1):
                             hess[t, ca, columns[bb]] += wz_model * jac[2, a - c0] * jac[2, bb - c0]
         for k in range(ndof):
             d = dof[t, k] - posture[k]
             total += posture_w * d * d
             if build:
-                hess[t, 6 + k, 6 + k] += posture_w
                 grad[t, 6 + k] += posture_w * d
+                if with_hess:
+                    hess[t, 6 + k, 6 + k] += posture_w
         cost[t] = total
 
 
 @numba.njit(cache=True, nogil=True)
-def add_sliding(pairs, planted, weight, foot_xy, foot_jxy, column_ptr, columns, first_foot, hess, grad, next_blocks):
+def add_sliding(pairs, planted, weight, foot_xy, foot_jxy, column_ptr, columns, first_foot, hess, grad, next_blocks,
+                with_hess):
     """Planted-foot sliding xy_c(t+1) - xy_c(t) for each frame pair k in ``pairs`` (both frames
     planted). Adds to hess/grad of both frames (upper triangles) and writes the coupling block
-    next_blocks[k] = -J(t)^T W J(t+1). Only each foot point's own Jacobian columns (CSR entry
+    next_blocks[k] = -J(t)^T W J(t+1) (matrix parts only with_hess). Only each foot point's own Jacobian columns (CSR entry
     first_foot + f) are visited. Returns the sliding cost."""
     n = hess.shape[1]
     total = 0.0
     for idx in range(pairs.shape[0]):
         t = pairs[idx]
         blk = next_blocks[idx]
-        for i in range(n):
-            for j in range(n):
-                blk[i, j] = 0.0
+        if with_hess:
+            blk[:, :] = 0.0
         for f in range(foot_xy.shape[1]):
             if not (planted[t, f] and planted[t + 1, f]):
                 continue
@@ -328,6 +335,8 @@ def add_sliding(pairs, planted, weight, foot_xy, foot_jxy, column_ptr, columns, 
                     ai, bi = weight * a[i], weight * b[i]
                     grad[t + 1, i] += ai * r
                     grad[t, i] -= bi * r
+                    if not with_hess:
+                        continue
                     for ja in range(c0, c1):
                         j = columns[ja]
                         if j >= i:

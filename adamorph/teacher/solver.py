@@ -35,6 +35,7 @@ from adamorph.teacher.collisions import SelfCollisionTerm
 from adamorph.teacher.targets import TeacherTargets
 
 
+COST, GRADIENT, HESSIAN = 0, 1, 2  # what an evaluation builds (kernel.evaluate_frames' build)
 SELF_COLLISION_WEIGHT = 100.0  # `adamorph ik --avoid-self-collision` (measured: 126 -> 10 frames on G1's walk)
 
 
@@ -58,7 +59,7 @@ class TeacherConfig:
     max_steps: int = 20  # Gauss-Newton steps tried (rejected ones included)
     max_factorisations: int = 8  # banded Cholesky factorisations (the expensive part of a step)
     fresh_steps: int = 5  # the first steps each get a fresh factorisation ...
-    factor_reuse: int = 2  # ... later ones reuse one factor for this many extra steps
+    factor_reuse: int = 6  # ... later ones reuse one factor for up to this many extra steps
     tolerance: float = 5e-3  # stop when a step lowers the cost by less than this fraction
     initial_damping: float = 1e-3
 
@@ -189,7 +190,7 @@ class TeacherSolver:
                 "foot_xy": np.empty((frames, 4, 2)), "foot_jxy": np.empty((frames, 4, 2, n)),
                 "keypoint_error": np.empty(frames), "next_blocks": np.empty((max(frames - 1, 0), n, n))}
 
-    def _frame_terms(self, targets: TeacherTargets, p, rot, q, build: bool, work: dict[str, np.ndarray]) -> np.ndarray:
+    def _frame_terms(self, targets: TeacherTargets, p, rot, q, build: int, work: dict[str, np.ndarray]) -> np.ndarray:
         """The per-frame terms into ``work`` (compiled kernel); returns the planted mask (T, 4)."""
         cfg, c = self.config, self.compiled
         planted = np.repeat(targets.contacts, 2, axis=1)  # (T, 4): left toe, left heel, right toe, right heel
@@ -202,8 +203,9 @@ class TeacherSolver:
             work["cost"], work["hess"], work["grad"], work["foot_xy"], work["foot_jxy"], work["keypoint_error"])
         return planted
 
-    def _evaluate(self, targets: TeacherTargets, p, rot, q, build: bool, work: dict[str, np.ndarray] | None = None):
-        """Cost, and (if build) the banded normal matrix and gradient.
+    def _evaluate(self, targets: TeacherTargets, p, rot, q, build: int, work: dict[str, np.ndarray] | None = None):
+        """Cost, and the gradient (build >= GRADIENT) and the normal-matrix blocks in ``work``
+        (build == HESSIAN, see ``_assemble``).
 
         Per-frame terms (tracking, ground, contact height, posture) and planted-foot sliding run
         in the compiled kernels (``kernel.py``); the smoothness bands are NumPy vector operations.
@@ -221,11 +223,12 @@ class TeacherSolver:
             return cost, None
         sliding = planted[1:] & planted[:-1]
         work["pairs"] = np.flatnonzero(sliding.any(axis=1)).astype(np.int64)  # pair k couples frames k, k+1
+        with_hess = build == HESSIAN
         cost += kernel.add_sliding(work["pairs"], planted, cfg.contact_slide_weight, work["foot_xy"],
                                    work["foot_jxy"], c.column_ptr, c.columns, len(self.robot.map_body_ids),
-                                   work["hess"], work["grad"], work["next_blocks"])
+                                   work["hess"], work["grad"], work["next_blocks"], with_hess)
         if self.collisions is not None:
-            cost += self.collisions.evaluate(p, rot, q, work["hess"], work["grad"])
+            cost += self.collisions.evaluate(p, rot, q, work["hess"] if with_hess else None, work["grad"])
         grad = work["grad"].copy()
         cost += _smoothness_gradient(self.w_smooth, first, second, grad)
         return cost, grad
@@ -254,12 +257,12 @@ class TeacherSolver:
         damping = np.full(frames, cfg.initial_damping)
         delta = np.zeros((frames, self.n))
         for _ in range(cfg.per_frame_steps):
-            self._frame_terms(targets, p, rot, q, True, work)
+            self._frame_terms(targets, p, rot, q, HESSIAN, work)
             cost = work["cost"].copy()
             frozen = self._at_limit(work["grad"], q)
             kernel.solve_frame_blocks(work["hess"], work["grad"], damping, self.absolute_damping, frozen, delta)
             cand_p, cand_rot, cand_q = self._step(p, rot, q, delta)
-            self._frame_terms(targets, cand_p, cand_rot, cand_q, False, work)
+            self._frame_terms(targets, cand_p, cand_rot, cand_q, COST, work)
             better = work["cost"] < cost
             p = np.where(better[:, None], cand_p, p)
             rot = np.where(better[:, None, None], cand_rot, rot)
@@ -315,14 +318,18 @@ class TeacherSolver:
         damping = cfg.initial_damping
         work = self._workspace(len(p))
         p, rot, q = self._per_frame_start(targets, p, rot, q, work)
-        cost, grad = self._evaluate(targets, p, rot, q, build=True, work=work)
+        cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN, work=work)
+        have_hessian, fresh = True, False
         factor, frozen, reuses, factorisations, accepted = None, np.zeros(0, dtype=np.int64), 0, 0, 0
         for _ in range(cfg.max_steps):
             if factor is None:
                 if factorisations == cfg.max_factorisations:
                     break
+                if not have_hessian:
+                    cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN, work=work)
+                    have_hessian = True
                 factor, frozen, damping = self._factorise(work, grad, q, damping)
-                reuses, factorisations = 0, factorisations + 1
+                reuses, factorisations, fresh = 0, factorisations + 1, True
                 if factor is None:
                     break
             flat_grad = grad[:, self.solved].ravel()  # a copy: grad itself is kept
@@ -330,30 +337,41 @@ class TeacherSolver:
             solved_delta, _info = lapack.dpbtrs(factor, -flat_grad, lower=0)
             delta = np.zeros((len(p), self.n))
             delta[:, self.solved] = solved_delta.reshape(len(p), len(self.solved))
-            candidate = self._step(p, rot, q, delta)
-            new_cost = self._evaluate(targets, *candidate, build=False, work=work)[0]
-
+            # Backtracking along the step before giving up on it: the direction is a descent
+            # direction (the damped matrix is positive definite), and a cost evaluation is
+            # ~10x cheaper than the factorisation a more damped step would need.
+            for scale in (1.0, 0.5, 0.25):
+                candidate = self._step(p, rot, q, delta * scale)
+                new_cost = self._evaluate(targets, *candidate, build=COST, work=work)[0]
+                if new_cost < cost:
+                    break
             if not new_cost < cost:
                 # A stale factor is refreshed at the same damping; a fresh one that still
                 # fails gets more damping (Levenberg-Marquardt).
-                if reuses == 0:
+                if fresh:
                     damping *= 10.0
                 factor = None
                 continue
+            if scale < 1.0 and fresh:
+                damping *= 4.0  # the model over-reached: damp the next factorisation more
             improvement = (cost - new_cost) / max(cost, 1e-12)
             p, rot, q = candidate
             accepted += 1
-            if improvement < cfg.tolerance:
+            if fresh and scale == 1.0 and improvement < cfg.tolerance:
                 cost = new_cost
                 break
-            cost, grad = self._evaluate(targets, p, rot, q, build=True, work=work)
+            # A chord method: far from the optimum (the first fresh_steps) every step gets a
+            # fresh factorisation; after that one factor serves further steps (one triangular
+            # solve and a gradient each, no Hessian) until a step gains less than the
+            # tolerance, or factor_reuse steps, and only then is the matrix rebuilt.
             reuses += 1
-            # Far from the optimum the Jacobians change a lot per step, so the first steps each
-            # get a fresh factor; near it one factor serves several steps (a chord method:
-            # one triangular solve instead of a banded Cholesky per step).
-            if accepted < cfg.fresh_steps or reuses > cfg.factor_reuse:
+            refresh = (accepted < cfg.fresh_steps or reuses > cfg.factor_reuse
+                       or (not fresh and improvement < cfg.tolerance))
+            if refresh:
                 factor = None
                 damping = max(damping / 3.0, 1e-7)
+            cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN if refresh else GRADIENT, work=work)
+            have_hessian, fresh = refresh, False
         error = np.linalg.norm(self.tracked_positions(p, rot, q) - targets.positions, axis=-1).mean(axis=1)
         return RobotTrajectory(
             robot=self.robot.name, fps=targets.fps, root_pos=p, root_quat_wxyz=geo.matrix_to_quat_wxyz(rot),

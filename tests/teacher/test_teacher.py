@@ -11,7 +11,7 @@ from adamorph.robots.registry import get_robot
 from adamorph.teacher import TeacherSolver, build_targets, retarget_with_teacher
 from adamorph.robots.kinematics import jacobians
 from adamorph.teacher import kernel
-from adamorph.teacher.solver import SELF_COLLISION_WEIGHT, TeacherConfig, _Banded
+from adamorph.teacher.solver import HESSIAN, SELF_COLLISION_WEIGHT, TeacherConfig, _Banded
 from tests.conftest import RUN, WALK_NORMAL
 
 
@@ -56,7 +56,7 @@ def test_compiled_normal_equations_equal_numpy_jacobians(name):
     p = p + rng.normal(scale=0.05, size=p.shape)
     p[:5, 2] -= 0.9  # push some frames' feet below the ground
     work = solver._workspace(len(p))
-    solver._evaluate(targets, p, rot, q, build=True, work=work)
+    solver._evaluate(targets, p, rot, q, build=HESSIAN, work=work)
     fk = robot.fk_full(p, geo.matrix_to_quat_wxyz(rot), q)
     ids = np.concatenate([robot.map_body_ids, solver.foot_ids])
     jp, jr = jacobians(robot.tree, fk, ids, np.concatenate([solver.tracked_points, solver.foot_points]))
