@@ -12,6 +12,7 @@ from adamorph.errors import InputError, describe_os_error
 from adamorph.motion.clip import HumanClip
 from adamorph.motion.features import compute_features
 from adamorph.motion.load import LoadOptions, load_motion
+from adamorph.motion.skeleton import joint_positions as skeleton_joint_positions
 
 
 @dataclass
@@ -41,7 +42,9 @@ def write_clip_mcap(clip: HumanClip, output: Path, durable: bool = True) -> None
     from adamorph.io.mcap_human import write_human_mcap  # noqa: PLC0415 - keeps `import adamorph` light
 
     features = compute_features(clip.root_position, clip.root_rotation, clip.local_rotations, clip.fps)
-    _, joint_positions = clip.global_joints()
+    # clip.global_joints()'s positions, without the rotations of the leaf joints nobody reads
+    joint_positions = skeleton_joint_positions(clip.root_position, clip.root_rotation, clip.local_rotations,
+                                               clip.rest_offsets)
     write_human_mcap(output, clip, features, joint_positions, clip_metadata(clip), durable=durable)
 
 

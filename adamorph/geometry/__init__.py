@@ -17,7 +17,7 @@ round trip would cost precision or speed (relative rotations are plain matmuls).
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 __all__ = [
     "matrix_to_quat_xyzw",
@@ -164,18 +164,35 @@ def geodesic_angle(mats_a: np.ndarray, mats_b: np.ndarray) -> np.ndarray:
 def slerp_resample(mats: np.ndarray, src_times: np.ndarray, dst_times: np.ndarray) -> np.ndarray:
     """SLERP a (T, ..., 3, 3) rotation track from ``src_times`` to ``dst_times`` (seconds).
 
-    All trailing joints are interpolated at once: SciPy's Slerp handles one track, so joints are
-    folded into a loop of at most a few dozen tracks, each fully vectorised over time.
+    Output times outside the source range are clamped to its ends. The same arithmetic as SciPy's
+    ``Slerp`` run per joint (interval search, weight, ``start * exp(alpha * log(start^-1 end))``),
+    to the bit, but every joint in one batch of SciPy calls and only the source frames that bound
+    an output time converted: one ``Slerp`` object per joint cost ~25 ms per 350-frame AMASS
+    clip, ~70% of its conversion (measured).
     """
     mats = np.asarray(mats, dtype=np.float64)
-    n_src = mats.shape[0]
+    times = np.asarray(src_times, dtype=np.float64)
+    if mats.shape[0] != len(times) or len(times) < 2:
+        raise ValueError(f"need one rotation per source time, at least 2 (got {mats.shape[0]}, {len(times)})")
+    timedelta = np.diff(times)
+    if np.any(timedelta <= 0):
+        raise ValueError("Times must be in strictly increasing order.")
     inner = mats.shape[1:-2]
-    tracks = mats.reshape(n_src, -1, 3, 3)
-    dst_times = np.clip(dst_times, src_times[0], src_times[-1])
-    out = np.empty((len(dst_times), tracks.shape[1], 3, 3))
-    for j in range(tracks.shape[1]):
-        out[:, j] = Slerp(src_times, Rotation.from_matrix(tracks[:, j]))(dst_times).as_matrix()
-    return out.reshape((len(dst_times),) + inner + (3, 3))
+    tracks = mats.reshape(len(times), -1, 3, 3)
+    num_tracks = tracks.shape[1]
+    dst = np.asarray(np.clip(dst_times, src_times[0], src_times[-1]), dtype=np.float64)
+    # Slerp.__call__: the interval ending at or after t (the first one for t = t_0) and its weight.
+    interval = np.searchsorted(times, dst) - 1
+    interval[dst == times[0]] = 0
+    alpha = (dst - times[interval]) / timedelta[interval]
+    needed, where = np.unique(np.concatenate([interval, interval + 1]), return_inverse=True)
+    rotations = Rotation.from_matrix(tracks[needed].reshape(-1, 3, 3))
+    joints = np.arange(num_tracks)
+    start = rotations[(where[: len(dst), None] * num_tracks + joints).ravel()]
+    end = rotations[(where[len(dst) :, None] * num_tracks + joints).ravel()]
+    rotvecs = (start.inv() * end).as_rotvec()
+    result = start * Rotation.from_rotvec(rotvecs * np.repeat(alpha, num_tracks)[:, None])
+    return result.as_matrix().reshape((len(dst),) + inner + (3, 3))
 
 
 def canonical_quat_wxyz(quat_wxyz: np.ndarray) -> np.ndarray:

@@ -53,12 +53,13 @@ EXPECTED_SCHEMAS = {
     TOPIC_FEATURES: "adamorph.v1.CanonicalFeatures",
 }
 BATCH_FRAMES = 4096  # frames encoded per numpy batch: big enough to amortise, small for the cache
-# Chunk compression level. Float64 payloads compress only to ~55-60% whatever the level; level 3
+# Chunk compression level. Float64 payloads compress only to ~55-65% whatever the level; level 3
 # (the mcap package's default) costs ~1.5x the CPU of level 1 here for 3% smaller files.
-# Negative zstd levels trade ~7% file size for 2.5x compression speed (level 1: 543 MB/s, ratio
-# 0.645; level -3: 1349 MB/s, 0.691, measured on a 481-frame Bandai clip): compression was the
-# largest single cost of `convert`.
-ZSTD_LEVEL = -3
+# Negative zstd levels trade file size for speed: measured over every 10th Bandai Namco clip,
+# level -7 files are 6.7% larger than level -3 ones (ratio ~0.67 vs ~0.63) for 1.35x the
+# compression speed; compression (zstd + CRC) is still the largest single cost of `convert`
+# (~15% of its CPU at -7).
+ZSTD_LEVEL = -7
 
 
 class MCAPFormatError(InputError):

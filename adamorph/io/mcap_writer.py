@@ -6,8 +6,10 @@ before compression, which alone caps ``convert`` below the 50k frames/s target. 
 records of a batch are rows of the same ``FrameTable`` as the protobuf payloads (a fixed 31-byte
 record header per message, built with numpy), chunks are cut at row boundaries and compressed on a
 thread pool (zstandard releases the GIL), and Message Index records are numpy arrays. Everything
-else (header, schema/channel/metadata records, summary, footer) is written with the ``mcap``
-package's own record classes, so the file layout follows the library's.
+else (header, schema/channel/metadata records, summary, footer) is described with the ``mcap``
+package's own record classes, so the file layout follows the library's; their bytes are the
+package's too, kept once per process for the records every file repeats and packed directly
+for the per-file index ones (~0.35 -> ~0.13 ms of fixed cost per file, measured).
 """
 
 from __future__ import annotations
@@ -50,6 +52,110 @@ def _message_headers(channel_id: int, log_time_ns: np.ndarray, payload_lengths: 
     headers["log_time"] = log_time_ns
     headers["publish_time"] = log_time_ns
     return headers.view(np.uint8).reshape(len(log_time_ns), _MESSAGE_HEADER.itemsize)
+
+
+def _sequence_and_times(sequence: np.ndarray, log_time_ns: np.ndarray) -> np.ndarray:
+    """(T, 20) bytes: the per-row tail of a Message record header (sequence u32, log and publish
+    time u64, as in ``_MESSAGE_HEADER``)."""
+    num_rows = len(log_time_ns)
+    fields = np.empty((num_rows, 20), dtype=np.uint8)
+    fields[:, :4] = sequence.astype("<u4").view(np.uint8).reshape(num_rows, 4)
+    times = log_time_ns.astype("<u8").view(np.uint8).reshape(num_rows, 8)
+    fields[:, 4:12] = times
+    fields[:, 12:] = times
+    return fields
+
+
+_RECORD_CACHE: dict[tuple, bytes] = {}
+_RECORD_CACHE_SIZE = 256
+
+
+def _record_bytes(record: object) -> bytes:
+    """A record serialised as the mcap package does. Header, DataEnd, Schema and Channel records
+    are the same in every file a process writes (the schema records alone are ~3 KB of
+    descriptors), so their bytes are kept; the per-file ones are packed directly."""
+    key: tuple | None = None
+    if isinstance(record, Schema):
+        key = (Schema, record.id, record.name, record.encoding, record.data)
+    elif isinstance(record, Channel):
+        key = (Channel, record.id, record.topic, record.message_encoding, record.schema_id,
+               tuple(record.metadata.items()))
+    elif isinstance(record, (Header, DataEnd)):
+        key = (type(record), *vars(record).values())
+    if key is not None:
+        cached = _RECORD_CACHE.get(key)
+        if cached is not None:
+            return cached
+    else:
+        fast = _pack_summary_record(record)
+        if fast is not None:
+            return fast
+    builder = RecordBuilder()
+    record.write(builder)  # type: ignore[attr-defined]
+    data = builder.end()
+    if key is not None:
+        if len(_RECORD_CACHE) >= _RECORD_CACHE_SIZE:
+            _RECORD_CACHE.pop(next(iter(_RECORD_CACHE)))
+        _RECORD_CACHE[key] = data
+    return data
+
+
+def _record(opcode: int, body: bytes) -> bytes:
+    return struct.pack("<BQ", opcode, len(body)) + body
+
+
+def _string(text: str) -> bytes:
+    data = text.encode()
+    return struct.pack("<I", len(data)) + data
+
+
+def _pack_summary_record(record: object) -> bytes | None:
+    """The per-file index and summary records, packed directly in the layout the mcap package's
+    ``write`` methods produce (the same bytes; its field-by-field writer was ~10 us a record)."""
+    if isinstance(record, Statistics):
+        counts = b"".join(struct.pack("<HQ", k, v) for k, v in record.channel_message_counts.items())
+        return _record(Opcode.STATISTICS, struct.pack(
+            "<QHIIIIQQI", record.message_count, record.schema_count, record.channel_count,
+            record.attachment_count, record.metadata_count, record.chunk_count, record.message_start_time,
+            record.message_end_time, len(counts)) + counts)
+    if isinstance(record, ChunkIndex):
+        offsets = b"".join(struct.pack("<HQ", k, v) for k, v in record.message_index_offsets.items())
+        return _record(Opcode.CHUNK_INDEX, struct.pack(
+            "<QQQQI", record.message_start_time, record.message_end_time, record.chunk_start_offset,
+            record.chunk_length, len(offsets)) + offsets + struct.pack("<Q", record.message_index_length)
+            + _string(record.compression) + struct.pack("<QQ", record.compressed_size, record.uncompressed_size))
+    if isinstance(record, MetadataIndex):
+        return _record(Opcode.METADATA_INDEX, struct.pack("<QQ", record.offset, record.length) + _string(record.name))
+    if isinstance(record, SummaryOffset):
+        return _record(Opcode.SUMMARY_OFFSET, struct.pack("<BQQ", record.group_opcode, record.group_start,
+                                                          record.group_length))
+    if isinstance(record, Footer):
+        return _record(Opcode.FOOTER, struct.pack("<QQI", record.summary_start, record.summary_offset_start,
+                                                  record.summary_crc))
+    if isinstance(record, Metadata):
+        pairs = b"".join(_string(k) + _string(v) for k, v in record.metadata.items())
+        return _record(Opcode.METADATA, _string(record.name) + struct.pack("<I", len(pairs)) + pairs)
+    return None
+
+
+class _Done:
+    """A finished result with the part of the ``Future`` interface used here (a real Future
+    builds a lock and a condition: ~10 us, twice per file, for an inline compression)."""
+
+    def __init__(self, result: tuple[bytes, int]) -> None:
+        self._result = result
+
+    def result(self) -> tuple[bytes, int]:
+        return self._result
+
+    def done(self) -> bool:
+        return True
+
+    def cancel(self) -> bool:
+        return False
+
+    def cancelled(self) -> bool:
+        return False
 
 
 class _PendingChunk:
@@ -110,9 +216,7 @@ class FrameBatchMcapWriter:
 
     # -- records ---------------------------------------------------------------------------------
     def _write_record(self, record: object, magic: bool = False) -> tuple[int, int]:
-        builder = RecordBuilder()
-        record.write(builder)  # type: ignore[attr-defined]
-        data = builder.end()
+        data = _record_bytes(record)
         if magic:
             self._stream.write(MCAP0_MAGIC)
         offset = self._stream.tell()
@@ -160,22 +264,36 @@ class FrameBatchMcapWriter:
         num_frames = len(log_time_ns)
         if num_frames == 0:
             return
-        if np.any(np.diff(log_time_ns) < 0) or log_time_ns[0] < 0:
+        if log_time_ns[0] < 0 or (log_time_ns[1:] < log_time_ns[:-1]).any():
             raise ValueError("log times must be non-negative and non-decreasing")
         sequence = first_sequence + np.arange(num_frames, dtype=np.int64)
         rows = FrameTable(num_frames)
-        record_starts: dict[int, np.ndarray] = {}  # channel -> offset of its record in the row
+        record_starts: dict[int, int | np.ndarray] = {}  # channel -> offset of its record in the row
+        varying_times: np.ndarray | None = None
         for channel_id, payload in messages:
-            record_starts[channel_id] = rows.lengths.copy()
-            rows.raw(_message_headers(channel_id, log_time_ns, payload.lengths, sequence))
+            length = payload.fixed_length()
+            starts_fixed = rows.fixed_length()
+            record_starts[channel_id] = starts_fixed if starts_fixed is not None else rows.lengths
+            if length is not None:
+                # Fixed payload length: opcode, record length and channel are template bytes;
+                # only sequence, log and publish time (the same for every channel) vary per row.
+                if varying_times is None:
+                    varying_times = _sequence_and_times(sequence, log_time_ns)
+                rows.constant(struct.pack("<BQH", Opcode.MESSAGE, length + _MESSAGE_FIELDS_SIZE, channel_id))
+                rows.raw(varying_times)
+            else:
+                rows.raw(_message_headers(channel_id, log_time_ns, payload.lengths, sequence))
             rows.extend(payload)
             self._message_counts[channel_id] += num_frames
         blob, row_starts = rows.to_bytes()
         for start, stop in self._chunk_bounds(row_starts):
             begin = int(row_starts[start])
-            index = {channel: np.stack([log_time_ns[start:stop],
-                                        row_starts[start:stop] + rel[start:stop] - begin], axis=1)
-                     for channel, rel in record_starts.items()}
+            index = {}
+            for channel, rel in record_starts.items():
+                entries = np.empty((stop - start, 2), dtype="<u8")
+                entries[:, 0] = log_time_ns[start:stop]
+                entries[:, 1] = row_starts[start:stop] - begin + (rel if isinstance(rel, int) else rel[start:stop])
+                index[channel] = entries
             data = memoryview(blob)[begin : int(row_starts[stop])]
             self._pending.append(_PendingChunk(
                 self._submit(data), int(log_time_ns[start]), int(log_time_ns[stop - 1]), len(data), index))
@@ -188,6 +306,8 @@ class FrameBatchMcapWriter:
 
     def _chunk_bounds(self, row_starts: np.ndarray) -> list[tuple[int, int]]:
         num_rows = len(row_starts) - 1
+        if int(row_starts[-1]) <= self._chunk_size:  # the usual clip: one chunk
+            return [(0, num_rows)]
         targets = np.arange(self._chunk_size, int(row_starts[-1]), self._chunk_size)
         cuts = np.unique(np.clip(np.searchsorted(row_starts, targets), 1, num_rows))
         edges = [0, *[int(c) for c in cuts if 0 < c < num_rows], num_rows]
@@ -197,9 +317,7 @@ class FrameBatchMcapWriter:
         """Compress big chunks on the shared pool; small ones inline (a thread hand-off costs more
         than compressing a short clip: measured ~3 ms per file on 130-frame Bandai clips)."""
         if self._threads == 1 or len(data) < INLINE_COMPRESS_BYTES:
-            done: Future = Future()
-            done.set_result(_compress(data, self._zstd_level))
-            return done
+            return _Done(_compress(data, self._zstd_level))  # type: ignore[return-value]
         return _shared_pool(self._threads).submit(_compress, data, self._zstd_level)
 
     def _write_chunk(self, chunk: _PendingChunk) -> None:
@@ -247,7 +365,7 @@ class FrameBatchMcapWriter:
                 return
             start = builder.count
             for record in records:
-                record.write(builder)  # type: ignore[attr-defined]
+                builder.write(_record_bytes(record))
             offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
                                          group_length=builder.count - start))
 
@@ -263,7 +381,7 @@ class FrameBatchMcapWriter:
         group(Opcode.METADATA_INDEX, self._metadata_indexes)
         summary_offset_start = summary_start + builder.count
         for offset in offsets:
-            offset.write(builder)
+            builder.write(_record_bytes(offset))
         summary = builder.end()
         crc = zlib.crc32(summary)
         crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start), crc)

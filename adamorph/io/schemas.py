@@ -70,6 +70,7 @@ def message_class(name: str) -> type[Any]:
     return message_factory.GetMessageClass(_pool().FindMessageTypeByName(full_name))
 
 
+@functools.cache  # constant per process; every output file carries these records
 def schema_data(message_name: str) -> bytes:
     """Serialized FileDescriptorSet for an MCAP schema record: the message's file and its imports."""
     full_name = message_name if "." in message_name else f"{PROTO_PACKAGE}.{message_name}"

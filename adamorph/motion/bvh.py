@@ -2,14 +2,15 @@
 
 Why our own: pybvh (the maintained PyPI reader) refuses position channels on non-root joints,
 which every Bandai Namco file has (6 channels per joint), and the older ``bvh`` package parses
-frame by frame in Python. Here the MOTION block is parsed in one C call (``np.fromstring``) and
-all Euler conversions and FK are vectorised over frames.
+frame by frame in Python. Here the MOTION block is parsed in one C call (``np.loadtxt``, or
+``np.fromstring`` for unusual text) and all Euler conversions and FK are vectorised over frames.
 """
 
 from __future__ import annotations
 
 from adamorph.errors import InputError
 
+import functools
 import re
 import warnings
 from dataclasses import dataclass, field
@@ -48,6 +49,49 @@ class BVHSkeleton:
     def children(self, joint: int) -> list[int]:
         return [j for j, p in enumerate(self.parents) if p == joint]
 
+    def copy(self) -> BVHSkeleton:
+        """An independent copy."""
+        return BVHSkeleton(list(self.names), list(self.parents), self.offsets.copy(),
+                           [list(c) for c in self.channels], {j: o.copy() for j, o in self.end_sites.items()})
+
+    def channel_layout(self) -> _ChannelLayout:
+        """Where each joint's channels sit in a frame's values (computed once per channel list)."""
+        return _channel_layout(tuple(map(tuple, self.channels)))
+
+
+@functools.lru_cache(maxsize=64)
+def _channel_layout(channels: tuple[tuple[str, ...], ...]) -> _ChannelLayout:
+    return _ChannelLayout(channels)
+
+
+class _ChannelLayout:
+    """Per-skeleton index arrays: position channels (joint, axis, column) and, per Euler order,
+    the joints and their rotation columns (padded to three axes for 1- and 2-axis joints)."""
+
+    def __init__(self, channels: tuple[tuple[str, ...], ...]) -> None:
+        position: list[tuple[int, int, int]] = []
+        by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
+        column = 0
+        for joint, chans in enumerate(channels):
+            rot_cols, order = [], ""
+            for offset, name in enumerate(chans):
+                if name in _POSITION_AXES:
+                    position.append((joint, _POSITION_AXES[name], column + offset))
+                else:
+                    order += _ROTATION_AXES[name]
+                    rot_cols.append(column + offset)
+            column += len(chans)
+            if order:
+                joints, cols = by_order.setdefault(order, ([], []))
+                joints.append(joint)
+                cols.append(rot_cols)
+        self.position_joints, self.position_axes, self.position_columns = (
+            np.array([p[k] for p in position], dtype=np.intp) for k in range(3))
+        # Every joint has all three position channels (6-channel rigs such as Bandai Namco's).
+        self.all_positions = {(j, a) for j, a, _ in position} == {(j, a) for j in range(len(channels)) for a in range(3)}
+        self.rotations = [(order, np.array(joints, dtype=np.intp), np.array(cols, dtype=np.intp))
+                          for order, (joints, cols) in by_order.items()]
+
 
 @dataclass
 class BVHMotion:
@@ -64,54 +108,77 @@ class BVHMotion:
     def num_frames(self) -> int:
         return self.values.shape[0]
 
+    def _local_transforms_by_joint(self) -> tuple[np.ndarray, np.ndarray]:
+        """Local rotations (J, T, 3, 3) and translations (J, T, 3): joint-major, so that FK's
+        per-joint operands are contiguous and can be written in place."""
+        skel = self.skeleton
+        layout = skel.channel_layout()
+        num_frames, num_joints = self.num_frames, len(skel.names)
+        translations = np.empty((num_joints, num_frames, 3))
+        if not layout.all_positions:  # offsets where no position channel overrides them
+            translations[:] = skel.offsets[:, None, :]
+        # All position channels in one fancy assignment (a loop over them was ~40% of FK's time).
+        translations[layout.position_joints, :, layout.position_axes] = self.values[:, layout.position_columns].T
+        rotations = np.empty((num_joints, num_frames, 3, 3))
+        covered = sum(len(joints) for _, joints, _ in layout.rotations)
+        if covered < num_joints:
+            rotations[:] = np.eye(3)
+        for order, joints, cols in layout.rotations:
+            angles = self.values[:, cols].transpose(1, 0, 2)  # (j, T, len(order))
+            if len(order) < 3:  # pad 1- or 2-axis joints with zero angles about unused axes
+                missing = [a for a in "XYZ" if a not in order]
+                angles = np.concatenate([angles, np.zeros(angles.shape[:2] + (3 - len(order),))], axis=2)
+                order = order + "".join(missing[: 3 - len(order)])
+            rotations[joints] = geo.euler_to_matrix(angles, order)
+        return rotations, translations
+
     def local_transforms(self) -> tuple[np.ndarray, np.ndarray]:
         """Local rotations (T, J, 3, 3) and translations (T, J, 3), file units.
 
         Position channels, where present, replace the OFFSET (the BVH convention for a root, and
         what 6-channel rigs such as Bandai Namco's mean: their values repeat the offset).
         """
-        skel = self.skeleton
-        num_frames, num_joints = self.num_frames, len(skel.names)
-        rotations = np.broadcast_to(np.eye(3), (num_frames, num_joints, 3, 3)).copy()
-        translations = np.broadcast_to(skel.offsets, (num_frames, num_joints, 3)).copy()
-        by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
-        column = 0
-        for joint, chans in enumerate(skel.channels):
-            rot_cols, order = [], ""
-            for offset, name in enumerate(chans):
-                if name in _POSITION_AXES:
-                    translations[:, joint, _POSITION_AXES[name]] = self.values[:, column + offset]
-                else:
-                    order += _ROTATION_AXES[name]
-                    rot_cols.append(column + offset)
-            column += len(chans)
-            if order:
-                joints, cols = by_order.setdefault(order, ([], []))
-                joints.append(joint)
-                cols.append(rot_cols)
-        for order, (joints, cols) in by_order.items():
-            angles = self.values[:, np.asarray(cols)]  # (T, j, len(order))
-            if len(order) < 3:  # pad 1- or 2-axis joints with zero angles about unused axes
-                missing = [a for a in "XYZ" if a not in order]
-                angles = np.concatenate([angles, np.zeros(angles.shape[:2] + (3 - len(order),))], axis=2)
-                order = order + "".join(missing[: 3 - len(order)])
-            rotations[:, joints] = geo.euler_to_matrix(angles, order)
-        return rotations, translations
+        rotations, translations = self._local_transforms_by_joint()
+        return rotations.transpose(1, 0, 2, 3), translations.transpose(1, 0, 2)
 
-    def forward_kinematics(self) -> tuple[np.ndarray, np.ndarray]:
-        """Global rotations (T, J, 3, 3) and positions (T, J, 3) in the file's world and units."""
-        local_rot, local_trans = self.local_transforms()
+    def forward_kinematics(self, position_joints: list[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Global rotations (T, J, 3, 3) and positions (T, J, 3) in the file's world and units.
+
+        ``position_joints``: compute positions only for these joints (and their ancestors); the
+        other rows of the positions are NaN. Rotations are always complete.
+        """
+        global_rot, global_pos = self.forward_kinematics_by_joint(position_joints)
+        return global_rot.transpose(1, 0, 2, 3), global_pos.transpose(1, 0, 2)
+
+    def forward_kinematics_by_joint(self, position_joints: list[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``forward_kinematics`` joint-major: rotations (J, T, 3, 3) and positions (J, T, 3)."""
+        local_rot, local_trans = self._local_transforms_by_joint()
+        parents = self.skeleton.parents
+        wanted = _with_ancestors(parents, position_joints)
         global_rot = np.empty_like(local_rot)
-        global_pos = np.empty_like(local_trans)
-        for joint, parent in enumerate(self.skeleton.parents):
+        global_pos = np.empty_like(local_trans) if wanted is None else np.full_like(local_trans, np.nan)
+        moved = np.empty(local_trans.shape[1:] + (1,))
+        for joint, parent in enumerate(parents):  # parents come first in a BVH file
             if parent < 0:
-                global_rot[:, joint] = local_rot[:, joint]
-                global_pos[:, joint] = local_trans[:, joint]
-            else:
-                global_rot[:, joint] = global_rot[:, parent] @ local_rot[:, joint]
-                global_pos[:, joint] = global_pos[:, parent] + (
-                    global_rot[:, parent] @ local_trans[:, joint, :, None])[..., 0]
+                global_rot[joint] = local_rot[joint]
+                global_pos[joint] = local_trans[joint]
+                continue
+            np.matmul(global_rot[parent], local_rot[joint], out=global_rot[joint])
+            if wanted is None or joint in wanted:
+                np.matmul(global_rot[parent], local_trans[joint, :, :, None], out=moved)
+                np.add(global_pos[parent], moved[..., 0], out=global_pos[joint])
         return global_rot, global_pos
+
+
+def _with_ancestors(parents: list[int], joints: list[int] | None) -> set[int] | None:
+    if joints is None:
+        return None
+    wanted: set[int] = set()
+    for joint in joints:
+        while joint >= 0 and joint not in wanted:
+            wanted.add(joint)
+            joint = parents[joint]
+    return wanted
 
 
 _TOKEN = re.compile(r"\S+")
@@ -210,17 +277,68 @@ def _parse_hierarchy(path: str, text: str) -> BVHSkeleton:
     return BVHSkeleton(names, parents, np.asarray(offsets, dtype=np.float64), channels, end_sites)
 
 
+_SKELETONS: dict[str, BVHSkeleton] = {}  # HIERARCHY text -> its skeleton
+_SKELETON_CACHE_SIZE = 64
+
+
+def _skeleton(path: str, head: str) -> BVHSkeleton:
+    """The skeleton of a HIERARCHY block, parsed once per distinct text: a capture corpus repeats
+    a few rigs (the 3,037 Bandai Namco files have 7 distinct headers), and the token loop was
+    ~0.3 ms per file. Bad headers raise as before (nothing is cached for them)."""
+    cached = _SKELETONS.get(head)
+    if cached is None:
+        cached = _parse_hierarchy(path, head)
+        if len(_SKELETONS) >= _SKELETON_CACHE_SIZE:
+            _SKELETONS.pop(next(iter(_SKELETONS)))
+        _SKELETONS[head] = cached
+    return cached.copy()
+
+
+def _plain_text(data: bytes) -> bool:
+    """ASCII, with no control character but tab, CR and LF: text ``np.loadtxt`` splits into the
+    same numbers as ``np.fromstring`` (they disagree on other controls, e.g. 0x1c is whitespace to
+    Python but not to C)."""
+    if not data.isascii():
+        return False
+    chars = np.frombuffer(data, dtype=np.uint8)
+    controls = np.count_nonzero(chars < 32)
+    return controls == np.count_nonzero(chars == 10) or controls == (
+        np.count_nonzero(chars == 10) + np.count_nonzero(chars == 13) + np.count_nonzero(chars == 9))
+
+
+def _motion_values(body: str, plain: bool | None = None) -> np.ndarray | None:
+    """The MOTION block's numbers read by numpy's C text reader: the same correctly rounded
+    values as ``np.fromstring(body, sep=" ")`` in ~0.6x the time (both end in CPython's
+    ``PyOS_string_to_double``). None where it might read the text differently (see
+    ``_plain_text``; ``plain``: already known for the whole file) or refuses it: the caller then
+    uses ``np.fromstring``, whose results and errors stay exactly as they were."""
+    if not (body.isascii() and _plain_text(body.encode("ascii")) if plain is None else plain):
+        return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # (an empty block: the caller reports it)
+            return np.loadtxt(body.split("\n"), dtype=np.float64, comments=None, ndmin=1).ravel()
+    except ValueError:  # unparsable token, ragged lines: np.fromstring decides
+        return None
+
+
 _FRAMES = re.compile(r"\s*Frames:\s*(\S+)\s*\n\s*Frame\s+Time:\s*(\S+)\s*\n?", re.IGNORECASE)
 
 
 def parse_bvh(text: str, path: str = "<string>") -> BVHMotion:
-    head, sep, motion = text.partition("MOTION")
-    if not sep:
+    return _parse_bvh(text, path)
+
+
+def _parse_bvh(text: str, path: str, plain: bool | None = None) -> BVHMotion:
+    """``parse_bvh``; ``plain``: ``_plain_text`` of the whole file, if the caller knows it."""
+    motion_at = text.find("MOTION")
+    if motion_at < 0:
         raise BVHError(f"{path}: no MOTION section (not a BVH file, or truncated)")
+    head = text[:motion_at]
     if "HIERARCHY" not in head:
         raise BVHError(f"{path}: no HIERARCHY section (not a BVH file)")
-    skeleton = _parse_hierarchy(path, head)
-    match = _FRAMES.match(motion)
+    skeleton = _skeleton(path, head)
+    match = _FRAMES.match(text, motion_at + len("MOTION"))
     if not match:
         raise BVHError(f"{path}: missing 'Frames:' / 'Frame Time:' lines after MOTION")
     try:
@@ -236,13 +354,15 @@ def parse_bvh(text: str, path: str = "<string>") -> BVHMotion:
     width = skeleton.num_channels
     if width == 0:
         raise BVHError(f"{path}: skeleton has no channels")
-    body = motion[match.end():]
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # numpy warns (not raises) when it meets unparsable text
-        try:
-            values = np.fromstring(body, dtype=np.float64, sep=" ")
-        except (DeprecationWarning, ValueError):
-            raise BVHError(f"{path}: non-numeric data in MOTION section") from None
+    body = text[match.end():]
+    values = _motion_values(body, plain)
+    if values is None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # numpy warns (not raises) when it meets unparsable text
+            try:
+                values = np.fromstring(body, dtype=np.float64, sep=" ")
+            except (DeprecationWarning, ValueError):
+                raise BVHError(f"{path}: non-numeric data in MOTION section") from None
     if values.size != declared * width:
         complete = values.size // width
         if values.size < declared * width:
@@ -263,7 +383,7 @@ def read_bvh(path: str | Path) -> BVHMotion:
         raw = path.read_bytes()
     except OSError as exc:
         raise BVHError(f"{path}: cannot read ({exc.strerror})") from None
-    if not raw.strip():
+    if not raw or raw.isspace():  # (raw.strip() would copy the whole file to find out)
         raise BVHError(f"{path}: empty file")
     try:
         text = raw.decode("utf-8")
@@ -274,4 +394,5 @@ def read_bvh(path: str | Path) -> BVHMotion:
             raise BVHError(f"{path}: not a text file") from None
     if "\x00" in text:
         raise BVHError(f"{path}: binary data, not a BVH text file")
-    return parse_bvh(text, str(path))
+    # The text check of the MOTION block on the raw bytes: a view, no second encoding of the text.
+    return _parse_bvh(text, str(path), plain=_plain_text(raw))

@@ -34,7 +34,7 @@ from adamorph.motion.bvh import BVHMotion
 from adamorph.motion.clip import HumanClip
 from adamorph.motion.joint_maps import JointMap, strip_namespace
 from adamorph.motion.skeleton import (
-    JOINT_INDEX, NUM_BODY_JOINTS, SMPL_BODY_JOINTS, SMPL_BODY_PARENTS, BodyModel, forward_kinematics,
+    JOINT_INDEX, NUM_BODY_JOINTS, SMPL_BODY_JOINTS, SMPL_BODY_PARENTS, BodyModel, body_runs, joint_positions,
 )
 
 # Y-up capture worlds turn into Z-up by +90 deg about x: (x, y, z) -> (x, -z, y).
@@ -69,18 +69,49 @@ def detect_up_axis(positions: np.ndarray, head: int, feet: list[int]) -> str:
     raise CaptureError("cannot tell the up axis (head is not above the feet along +y or +z); pass --up-axis")
 
 
+_MAP_KEYS: dict[int, tuple[JointMap, dict, dict, tuple]] = {}
+_MAPPINGS: dict[tuple, dict[int, int]] = {}
+
+
+def _joint_map_key(joint_map: JointMap) -> tuple:
+    """Everything of a joint map the alignment depends on, as a hashable key. Kept per map object
+    (re-derived if the map was edited): sorting and printing it was ~30 us per file."""
+    entry = _MAP_KEYS.get(id(joint_map))
+    if entry is None or entry[0] is not joint_map or entry[1] != joint_map.joints \
+            or entry[2] != joint_map.reference_pose:
+        key = (joint_map.source, joint_map.name, repr(sorted(joint_map.joints.items())),
+               repr(sorted(joint_map.reference_pose.items())), joint_map.metres_per_unit, joint_map.up_axis)
+        entry = (joint_map, dict(joint_map.joints), {k: list(v) for k, v in joint_map.reference_pose.items()}, key)
+        if len(_MAP_KEYS) >= 64:
+            _MAP_KEYS.clear()
+        _MAP_KEYS[id(joint_map)] = entry
+    return entry[3]
+
+
+def _joint_mapping(names: tuple[str, ...], joint_map: JointMap) -> dict[int, int]:
+    """SMPL joint -> capture joint index, once per (rig joint names, map); callers copy it."""
+    key = (names, _joint_map_key(joint_map))
+    mapping = _MAPPINGS.get(key)
+    if mapping is None:
+        by_plain = {strip_namespace(n): i for i, n in enumerate(names)}
+        mapping = {}
+        for smpl_name, capture_name in joint_map.joints.items():
+            if strip_namespace(capture_name) in by_plain:
+                mapping[JOINT_INDEX[smpl_name]] = by_plain[strip_namespace(capture_name)]
+        if len(_MAPPINGS) >= 256:
+            _MAPPINGS.clear()
+        _MAPPINGS[key] = mapping
+    return mapping
+
+
 class CaptureAligner:
     """Rest-pose alignment of one capture skeleton to the SMPL body (static; per file)."""
 
     def __init__(self, motion: BVHMotion, joint_map: JointMap):
-        skel = motion.skeleton
         self.motion = motion
         self.joint_map = joint_map
-        by_plain = {strip_namespace(n): i for i, n in enumerate(skel.names)}
-        self.capture_of: dict[int, int] = {}  # SMPL joint -> capture joint index
-        for smpl_name, capture_name in joint_map.joints.items():
-            if strip_namespace(capture_name) in by_plain:
-                self.capture_of[JOINT_INDEX[smpl_name]] = by_plain[strip_namespace(capture_name)]
+        capture_of = _joint_mapping(tuple(motion.skeleton.names), joint_map)
+        self.capture_of: dict[int, int] = dict(capture_of)  # SMPL joint -> capture joint index
         self.smpl_of = {c: j for j, c in self.capture_of.items()}
         self.missing = [SMPL_BODY_JOINTS[j] for j in range(NUM_BODY_JOINTS) if j not in self.capture_of]
 
@@ -192,9 +223,8 @@ def _fitted_alignment(aligner: CaptureAligner, body: BodyModel, scale: float, wo
     build (measured: ~60% of the time per short Bandai clip).
     """
     skel = aligner.motion.skeleton
-    key = (tuple(skel.names), skel.offsets.tobytes(), tuple(map(tuple, skel.channels)), aligner.joint_map.source,
-           aligner.joint_map.name, repr(sorted(aligner.joint_map.joints.items())),
-           repr(sorted(aligner.joint_map.reference_pose.items())), body.description, scale, up,
+    key = (tuple(skel.names), skel.offsets.tobytes(), tuple(map(tuple, skel.channels)),
+           _joint_map_key(aligner.joint_map), body.description, scale, up,
            None if betas is None else np.asarray(betas, dtype=np.float64).tobytes())
     cached = _ALIGNMENT_CACHE.get(key)
     if cached is not None:
@@ -247,42 +277,56 @@ def bvh_to_clip(
     if scale is None:
         raise CaptureError(f"{motion.path}: file units unknown (joint map {joint_map.name!r} has no 'units'); pass --units")
     _check_bone_lengths(motion, scale)
-    capture_rot, capture_pos = motion.forward_kinematics()
     cap = aligner.capture_of
     feet = [cap[JOINT_INDEX[n]] for n in FOOT_JOINTS if JOINT_INDEX[n] in cap]
     head = cap.get(JOINT_INDEX["head"], cap.get(JOINT_INDEX["neck"], cap[JOINT_INDEX["left_shoulder"]]))
-    up = up_axis or joint_map.up_axis or detect_up_axis(capture_pos, head, feet)
+    up = up_axis or joint_map.up_axis
+    # Capture positions are read only at the root, the feet and (to detect the up axis) the head.
+    # Joint-major arrays (J, T, ...) throughout: every product below is the same per-frame 3x3
+    # matmul as in a (T, J, ...) layout, but on contiguous blocks, with no gathers across joints.
+    capture_rot, capture_pos = motion.forward_kinematics_by_joint([cap[0], *feet, *([] if up else [head])])
+    up = up or detect_up_axis(capture_pos.transpose(1, 0, 2), head, feet)
     world = UP_TO_WORLD[up]
 
     betas, tpose = _fitted_alignment(aligner, body, scale, world, up, betas)
     num_frames = motion.num_frames
-    global_rot = np.empty((num_frames, NUM_BODY_JOINTS, 3, 3))
+    global_rot = np.empty((NUM_BODY_JOINTS, num_frames, 3, 3))
     mapped = sorted(cap)
     columns = [cap[j] for j in mapped]
-    # R_j = C G_c (G_c^T)^T C^T for all mapped joints in two batched matmuls.
-    global_rot[:, mapped] = (world @ capture_rot[:, columns]) @ (np.swapaxes(tpose[columns], -1, -2) @ world.T)
+    # R_j = C G_c (G_c^T)^T C^T for all mapped joints. The right factor is one matrix per joint, so
+    # that product is a single (3T, 3) @ (3, 3) BLAS call per joint rather than T 3x3 ones (the
+    # same dot products, so the same bits: checked over the whole corpus).
+    rotated = world @ capture_rot  # every joint: cheaper than gathering the mapped ones first
+    tpose_right = np.swapaxes(tpose[columns], -1, -2) @ world.T
+    for k, (j, c) in enumerate(zip(mapped, columns)):
+        np.matmul(rotated[c].reshape(-1, 3), tpose_right[k], out=global_rot[j].reshape(-1, 3))
     for j in range(NUM_BODY_JOINTS):
         if j not in cap:  # parents come first in SMPL order, so the parent is already set
-            global_rot[:, j] = global_rot[:, SMPL_BODY_PARENTS[j]]
-    parents = list(SMPL_BODY_PARENTS[1:])
-    local = np.swapaxes(global_rot[:, parents], -1, -2) @ global_rot[:, 1:]
-    local[:, [j - 1 for j in range(1, NUM_BODY_JOINTS) if j not in cap]] = np.eye(3)  # exact, not R^T R
+            global_rot[j] = global_rot[SMPL_BODY_PARENTS[j]]
+    # L_j = R_parent^T R_j, over runs of joints whose parents are consecutive too (no gather).
+    local = np.empty((NUM_BODY_JOINTS - 1, num_frames, 3, 3))
+    for child, count, parent, shared in body_runs(range(1, NUM_BODY_JOINTS)):
+        parent_rot = global_rot[parent : parent + 1] if shared else global_rot[parent : parent + count]
+        np.matmul(np.swapaxes(parent_rot, -1, -2), global_rot[child : child + count],
+                  out=local[child - 1 : child - 1 + count])
+    local[[j - 1 for j in range(1, NUM_BODY_JOINTS) if j not in cap]] = np.eye(3)  # exact, not R^T R
 
-    root_position = capture_pos[:, cap[0]] @ world.T * scale
+    root_position = capture_pos[cap[0]] @ world.T * scale
     rest_offsets = body.rest_offsets(betas)
     # Ground match: the body model's limbs differ from the capture's by millimetres to centimetres;
     # shift the pelvis so the lowest body-model foot joint over the clip sits where the capture's is.
-    _, smpl_pos = forward_kinematics(root_position, global_rot[:, 0], local, rest_offsets)
     foot_smpl = [JOINT_INDEX[n] for n in FOOT_JOINTS if JOINT_INDEX[n] in cap]
-    capture_floor = (capture_pos[:, feet] @ world.T)[..., 2].min() * scale
-    root_position[:, 2] += capture_floor - smpl_pos[:, foot_smpl, 2].min()
+    smpl_feet = joint_positions(root_position, global_rot[0], local, rest_offsets, foot_smpl, joint_major=True)
+    feet_pos = np.ascontiguousarray(capture_pos[feet].transpose(1, 0, 2))  # (T, feet, 3), as it always was
+    capture_floor = (feet_pos @ world.T)[..., 2].min() * scale
+    root_position[:, 2] += capture_floor - smpl_feet[..., 2].min()
 
     return HumanClip(
         name="",
         fps=motion.fps,
         root_position=root_position,
-        root_rotation=global_rot[:, 0],
-        local_rotations=local,
+        root_rotation=global_rot[0],
+        local_rotations=np.ascontiguousarray(local.transpose(1, 0, 2, 3)),
         betas=betas,
         rest_offsets=rest_offsets,
         body_model=body.description,

@@ -47,6 +47,24 @@ def _user_joint_map(path: str) -> JointMap:
     return load_joint_map(path)
 
 
+_SELECTED_MAPS: dict[tuple[str, ...], JointMap] = {}
+
+
+def _select_joint_map(names: list[str], source: str, user_map: JointMap | None) -> JointMap:
+    """``select_joint_map``, remembered per rig for the shipped maps (a corpus repeats a few rigs;
+    matching every map's names was ~50 us per file). A rig no map fits raises every time."""
+    if user_map is not None:
+        return select_joint_map(names, source, user_map)
+    key = tuple(names)
+    chosen = _SELECTED_MAPS.get(key)
+    if chosen is None:
+        chosen = select_joint_map(names, source)
+        if len(_SELECTED_MAPS) >= 256:
+            _SELECTED_MAPS.clear()
+        _SELECTED_MAPS[key] = chosen
+    return chosen
+
+
 def _amass_model_type(path: Path) -> tuple[str, str, int]:
     try:
         return _amass_model_type_unchecked(path)
@@ -76,7 +94,7 @@ def load_motion(path: str | Path, options: LoadOptions = LoadOptions()) -> Human
     if suffix == ".bvh":
         motion = read_bvh(path)
         user_map = _user_joint_map(options.joint_map) if options.joint_map else None
-        joint_map = select_joint_map(motion.skeleton.names, str(path), user_map)
+        joint_map = _select_joint_map(motion.skeleton.names, str(path), user_map)
         body = get_body_model(options.body_model_dir, options.bvh_model_type, "neutral", 10)
         scale = parse_units(_number_or_text(options.units), "--units") if options.units else None
         clip = bvh_to_clip(motion, joint_map, body, metres_per_unit=scale, up_axis=options.up_axis)

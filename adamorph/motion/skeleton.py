@@ -17,6 +17,8 @@ from __future__ import annotations
 
 from adamorph.errors import InputError
 
+import functools
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from importlib.resources import files
 from pathlib import Path
@@ -155,15 +157,89 @@ def forward_kinematics(
 
     ``root_position`` (T, 3) is the pelvis joint in the world, ``root_rotation`` (T, 3, 3) its
     orientation, ``local_rotations`` (T, 21, 3, 3) the body joints 1..21 relative to their parents
-    (identity = SMPL rest T-pose). Vectorised over time; the loop runs over the 21 joints only.
+    (identity = SMPL rest T-pose). Vectorised over time; the loop runs over 8 groups of joints
+    (``_fk_schedule``).
     """
+    rotations, positions = _forward_kinematics(root_position, root_rotation, local_rotations, rest_offsets,
+                                               range(NUM_BODY_JOINTS), all_rotations=True)
+    return rotations.transpose(1, 0, 2, 3), positions.transpose(1, 0, 2)
+
+
+def joint_positions(root_position: np.ndarray, root_rotation: np.ndarray, local_rotations: np.ndarray,
+                    rest_offsets: np.ndarray, joints: Sequence[int] | None = None, *,
+                    joint_major: bool = False) -> np.ndarray:
+    """The positions of ``forward_kinematics`` (all joints (T, 22, 3), or (T, len(joints), 3)),
+    computing only what they need: no rotation of a leaf joint, nothing off their chains.
+    ``joint_major``: ``local_rotations`` is laid out (21, T, 3, 3)."""
+    joints = range(NUM_BODY_JOINTS) if joints is None else list(joints)
+    _, positions = _forward_kinematics(root_position, root_rotation, local_rotations, rest_offsets, joints,
+                                       joint_major=joint_major)
+    return positions[list(joints)].transpose(1, 0, 2)
+
+
+def _forward_kinematics(root_position: np.ndarray, root_rotation: np.ndarray, local_rotations: np.ndarray,
+                        rest_offsets: np.ndarray, joints: Iterable[int], all_rotations: bool = False,
+                        joint_major: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Joint-major FK (22, T, 3, 3) rotations and (22, T, 3) positions for ``joints`` and their
+    ancestors (other rows uninitialised). Each product is written in place into contiguous rows:
+    the same 3x3 matmul per frame and joint as a (T, 22, ...) layout, so the same values."""
+    if not joint_major:  # a strided view: BLAS takes it as it is (cheaper than a copy)
+        local_rotations = np.asarray(local_rotations, dtype=np.float64).transpose(1, 0, 2, 3)
     num_frames = root_position.shape[0]
-    global_rot = np.empty((num_frames, NUM_BODY_JOINTS, 3, 3))
-    global_pos = np.empty((num_frames, NUM_BODY_JOINTS, 3))
-    global_rot[:, 0] = root_rotation
-    global_pos[:, 0] = root_position
-    for j in range(1, NUM_BODY_JOINTS):
-        parent = SMPL_BODY_PARENTS[j]
-        global_rot[:, j] = global_rot[:, parent] @ local_rotations[:, j - 1]
-        global_pos[:, j] = global_pos[:, parent] + global_rot[:, parent] @ rest_offsets[j]
+    rotation_runs, position_runs = _fk_schedule(frozenset(joints), all_rotations)
+    global_rot = np.empty((NUM_BODY_JOINTS, num_frames, 3, 3))
+    global_pos = np.empty((NUM_BODY_JOINTS, num_frames, 3))
+    global_rot[0] = root_rotation
+    global_pos[0] = root_position
+    rest_offsets = np.asarray(rest_offsets, dtype=np.float64)
+    for child, count, parent, shared in rotation_runs:
+        parents = global_rot[parent : parent + 1] if shared else global_rot[parent : parent + count]
+        np.matmul(parents, local_rotations[child - 1 : child - 1 + count], out=global_rot[child : child + count])
+    for child, count, parent, shared in position_runs:
+        # R_parent @ offset for all frames as one (3T, 3) @ (3,) product per joint: the same dot
+        # product per row as T separate 3x3 ones (bit-identical, checked), ~10x fewer BLAS calls.
+        parents = slice(parent, parent + 1) if shared else slice(parent, parent + count)
+        blocks = global_rot[parents]
+        moved = np.matmul(blocks.reshape(len(blocks), 3 * num_frames, 3), rest_offsets[child : child + count, :, None])
+        np.add(moved.reshape(count, num_frames, 3), global_pos[parents], out=global_pos[child : child + count])
     return global_rot, global_pos
+
+
+@functools.lru_cache(maxsize=32)
+def _fk_schedule(joints: frozenset[int], all_rotations: bool) -> tuple[tuple[tuple[int, int, int, bool], ...], ...]:
+    """The FK products as runs of consecutive joints, one numpy call each: (first child, count,
+    first parent, shared) where the parents are consecutive too, or one parent ``shared`` by all.
+    SMPL's 21 joints make 8 runs (hips from the pelvis, then the legs, spine and arms side by side)."""
+    wanted: set[int] = set()
+    for joint in joints:
+        while joint >= 0 and joint not in wanted:
+            wanted.add(joint)
+            joint = SMPL_BODY_PARENTS[joint]
+    rotated = set(range(1, NUM_BODY_JOINTS)) if all_rotations else {SMPL_BODY_PARENTS[j] for j in wanted if j > 0}
+    return body_runs(rotated - {0}), body_runs(wanted - {0})
+
+
+def body_runs(joints: Iterable[int]) -> tuple[tuple[int, int, int, bool], ...]:
+    """Body joints (not the pelvis) grouped for one numpy call per group, see ``_fk_schedule``."""
+    return _runs(tuple(sorted(joints)))
+
+
+@functools.lru_cache(maxsize=64)
+def _runs(children: tuple[int, ...]) -> tuple[tuple[int, int, int, bool], ...]:
+    runs: list[tuple[int, int, int, bool]] = []
+    i = 0
+    while i < len(children):
+        child, parent = children[i], SMPL_BODY_PARENTS[children[i]]
+        count = 1
+        while (i + count < len(children) and children[i + count] == child + count
+               and SMPL_BODY_PARENTS[child + count] == parent + count and parent + count < child):
+            count += 1  # parents are computed before, and do not overlap the children written
+        shared = False
+        if count == 1:
+            while (i + count < len(children) and children[i + count] == child + count
+                   and SMPL_BODY_PARENTS[child + count] == parent):
+                count += 1
+            shared = count > 1
+        runs.append((child, count, parent, shared))
+        i += count
+    return tuple(runs)

@@ -1,0 +1,97 @@
+"""The conversion fast paths give exactly (to the bit) what the straightforward code gives."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation, Slerp
+
+from adamorph import geometry as geo
+from adamorph.motion import bvh, skeleton
+from adamorph.motion.resample import output_times
+from tests.conftest import RUN, WALK
+from tests.motion.test_bvh import TINY
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and np.array_equal(np.ascontiguousarray(a).view(np.uint64),
+                                                 np.ascontiguousarray(b).view(np.uint64))
+
+
+@pytest.mark.parametrize("fps_in, fps_out", [(120.0, 30.0), (50.0, 30.0), (30.0, 47.3), (100.0, 7.0)])
+def test_batched_slerp_is_scipy_slerp_per_joint(fps_in: float, fps_out: float) -> None:
+    rng = np.random.default_rng(int(fps_in + fps_out))
+    mats = Rotation.random(90 * 5, random_state=3).as_matrix().reshape(90, 5, 3, 3)
+    mats[17, 2] *= 1.001  # not orthonormal: SciPy orthogonalises it, in either path
+    src = np.arange(90) / fps_in + rng.uniform(0, 1e-4, 90).cumsum()
+    for dst in (output_times(90, fps_in, fps_out), np.linspace(src[0] - 1, src[-1] + 1, 57)):
+        clamped = np.clip(dst, src[0], src[-1])
+        per_joint = np.stack([Slerp(src, Rotation.from_matrix(mats[:, j]))(clamped).as_matrix() for j in range(5)], 1)
+        assert _same_bits(geo.slerp_resample(mats, src, dst), per_joint)
+
+
+def test_loadtxt_values_are_fromstring_values() -> None:
+    for path in (WALK, RUN):
+        text = path.read_text()
+        body = text[text.index("Frame Time:"):].split("\n", 1)[1]
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            reference = np.fromstring(body, dtype=np.float64, sep=" ")
+        assert _same_bits(bvh._motion_values(body), reference)
+        assert _same_bits(bvh._motion_values(body.replace("\n", "\r\n").replace(" ", "\t")), reference)
+    assert bvh._motion_values("1 2\x1c3\n") is None  # not whitespace to C: np.fromstring decides
+
+
+def _skeleton_fields(skel: bvh.BVHSkeleton) -> tuple:
+    return (skel.names, skel.parents, skel.offsets.tolist(), skel.channels,
+            {j: o.tolist() for j, o in skel.end_sites.items()})
+
+
+def test_repeated_header_gives_independent_skeletons() -> None:
+    first, second = bvh.parse_bvh(TINY, "a.bvh"), bvh.parse_bvh(TINY, "b.bvh")
+    assert _skeleton_fields(first.skeleton) == _skeleton_fields(second.skeleton)
+    assert first.skeleton is not second.skeleton
+    first.skeleton.names[0] = "changed"
+    first.skeleton.offsets[1, 1] = 99.0
+    first.skeleton.channels[0].pop()
+    assert _skeleton_fields(bvh.parse_bvh(TINY, "c.bvh").skeleton) == _skeleton_fields(second.skeleton)
+
+
+def test_joint_positions_are_forward_kinematics_positions(walk_clip) -> None:  # noqa: ANN001
+    args = (walk_clip.root_position, walk_clip.root_rotation, walk_clip.local_rotations, walk_clip.rest_offsets)
+    _, positions = skeleton.forward_kinematics(*args)
+    assert _same_bits(skeleton.joint_positions(*args), positions)
+    assert _same_bits(skeleton.joint_positions(*args, [10, 7, 21]), positions[:, [10, 7, 21]])
+    by_joint = np.ascontiguousarray(walk_clip.local_rotations.transpose(1, 0, 2, 3))
+    assert _same_bits(skeleton.joint_positions(*args[:2], by_joint, args[3], joint_major=True), positions)
+
+
+def test_forward_kinematics_matches_per_joint_products(walk_clip) -> None:  # noqa: ANN001
+    """The grouped FK computes each joint as the plain per-joint loop does."""
+    root_p, root_r, local, offsets = (walk_clip.root_position, walk_clip.root_rotation,
+                                      walk_clip.local_rotations, walk_clip.rest_offsets)
+    rot = np.empty((len(root_p), 22, 3, 3))
+    pos = np.empty((len(root_p), 22, 3))
+    rot[:, 0], pos[:, 0] = root_r, root_p
+    for j in range(1, 22):
+        parent = skeleton.SMPL_BODY_PARENTS[j]
+        rot[:, j] = rot[:, parent] @ local[:, j - 1]
+        pos[:, j] = pos[:, parent] + rot[:, parent] @ offsets[j]
+    fk_rot, fk_pos = skeleton.forward_kinematics(root_p, root_r, local, offsets)
+    assert _same_bits(fk_rot, rot) and _same_bits(fk_pos, pos)
+
+
+def test_bvh_positions_subset_matches_full_fk() -> None:
+    motion = bvh.read_bvh(WALK)
+    rot, pos = motion.forward_kinematics()
+    sub_rot, sub_pos = motion.forward_kinematics([5, 17])
+    assert _same_bits(sub_rot, rot)
+    wanted = {5, 17}
+    for joint in (5, 17):
+        while joint >= 0:
+            wanted.add(joint)
+            joint = motion.skeleton.parents[joint]
+    assert _same_bits(sub_pos[:, sorted(wanted)], pos[:, sorted(wanted)])
+    assert np.isnan(sub_pos[:, [j for j in range(len(motion.skeleton.names)) if j not in wanted]]).all()
