@@ -4,8 +4,8 @@ Why compiled: per frame the problem is small (tens of bodies, n = 6 + N <= 50 un
 *sparse*: a foot's Jacobian touches the root and its own leg, about a third of the columns. The
 NumPy version (``kinematics.jacobians`` + a dense batched J^T W J) spends its time on array
 temporaries and on the zero columns; one loop per frame that walks each tracked point's own
-chain and accumulates only the non-zero products is measured 6-10x faster here (see
-``benchmarks/teacher.py``). The maths is the same as ``adamorph.robots.kinematics`` (tests check
+chain and accumulates only the non-zero products builds G1's 290-frame walk system in ~3 ms
+against ~35-50 ms for the NumPy version (measured here). The maths is the same as ``adamorph.robots.kinematics`` (tests check
 the compiled FK and Jacobian-based normal equations against it to 1e-9).
 
 Conventions (as in ``solver.py``): unknowns per frame ``[dp (3), dw (3, world frame), dq (N)]``;

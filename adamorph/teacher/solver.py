@@ -2,20 +2,24 @@ r"""The teacher: one Levenberg-Marquardt solve over every frame of a clip at onc
 
 Unknowns per frame t: root position p_t, root orientation R_t (updated as R <- exp(dw) R with a
 world-frame dw) and joint positions q_t; n = 6 + N per frame, T n in all. The cost is a sum of
-squared residual blocks (``costs.py``), each weighted:
+squared residual blocks, each weighted:
 
     tracking      w_p |x_b(t) - x*_b(t)|^2 + w_o |log(R_b(t) R*_b(t)^T)|^2   for mapped bodies b
     ground        w_g min(0, z_c(t))^2                         toe/heel points c, every frame
     contact       w_z z_c(t)^2 + w_s |xy_c(t) - xy_c(t-1)|^2   while the human's foot is planted
     smoothness    w_v |s_t - s_{t-1}|^2 + w_a |s_{t+1} - 2 s_t + s_{t-1}|^2   s = (p, R, q)
     posture       w_r |q_t - q_default|^2
+    self-contact  w_c min(0, d + 5 mm)^2 per MuJoCo contact (opt-in, ``collisions.py``)
 
-Joint limits are hard bounds: every step is projected into [q_min, q_max]. Smoothness and foot
-sliding couple neighbouring frames, so the Gauss-Newton matrix is block-banded with half-band
-2n; it is assembled straight into LAPACK banded storage and solved by banded Cholesky
-(``scipy.linalg.solveh_banded``) in O(T n^3) instead of a dense O((T n)^3) solve. Frames are
-never solved one by one, so there is no warm start to derail (GMR's large-initial-yaw failure):
-the initial guess of every frame is the human pelvis pose itself.
+Joint limits are hard bounds: every step is projected into [q_min, q_max]. The per-frame terms
+and the sliding blocks run in compiled kernels (``kernel.py``). Smoothness and foot sliding
+couple neighbouring frames, so the Gauss-Newton matrix is block-banded with half-band 2n; it is
+scattered straight into LAPACK banded storage and factorised by banded Cholesky (``dpbtrf``) in
+O(T n^3) instead of a dense O((T n)^3) solve. A few frame-by-frame steps come first (a dense
+n x n solve per frame, cheap) and late steps reuse a factorisation (chord steps): the schedule
+is in ``_solve``. Frames are never solved one after another, so there is no warm start to
+derail (GMR's large-initial-yaw failure): the initial guess of every frame is the human pelvis
+pose itself.
 """
 
 from __future__ import annotations
