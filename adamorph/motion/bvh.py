@@ -2,8 +2,9 @@
 
 Why our own: pybvh (the maintained PyPI reader) refuses position channels on non-root joints,
 which every Bandai Namco file has (6 channels per joint), and the older ``bvh`` package parses
-frame by frame in Python. Here the MOTION block is parsed in one C call (``np.loadtxt``, or
-``np.fromstring`` for unusual text) and all Euler conversions and FK are vectorised over frames.
+frame by frame in Python. Here the MOTION block is parsed in one compiled pass
+(``decimals.read_decimals``; ``np.loadtxt`` or ``np.fromstring`` for unusual text) and all Euler
+conversions and FK are vectorised over frames.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from adamorph import geometry as geo
+from adamorph.motion.decimals import read_decimals
 
 _POSITION_AXES = {"xposition": 0, "yposition": 1, "zposition": 2}
 _ROTATION_AXES = {"xrotation": "X", "yrotation": "Y", "zrotation": "Z"}
@@ -329,8 +331,9 @@ def parse_bvh(text: str, path: str = "<string>") -> BVHMotion:
     return _parse_bvh(text, path)
 
 
-def _parse_bvh(text: str, path: str, plain: bool | None = None) -> BVHMotion:
-    """``parse_bvh``; ``plain``: ``_plain_text`` of the whole file, if the caller knows it."""
+def _parse_bvh(text: str, path: str, plain: bool | None = None, raw: bytes | None = None) -> BVHMotion:
+    """``parse_bvh``; ``plain``: ``_plain_text`` of the whole file, if the caller knows it;
+    ``raw``: the file's bytes (with ``plain`` true, their offsets are the text's)."""
     motion_at = text.find("MOTION")
     if motion_at < 0:
         raise BVHError(f"{path}: no MOTION section (not a BVH file, or truncated)")
@@ -354,8 +357,12 @@ def _parse_bvh(text: str, path: str, plain: bool | None = None) -> BVHMotion:
     width = skeleton.num_channels
     if width == 0:
         raise BVHError(f"{path}: skeleton has no channels")
-    body = text[match.end():]
-    values = _motion_values(body, plain)
+    values = None
+    if raw is not None and plain:
+        values = read_decimals(raw, match.end(), declared * width)
+    if values is None:
+        body = text[match.end():]
+        values = _motion_values(body, plain)
     if values is None:
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # numpy warns (not raises) when it meets unparsable text
@@ -395,4 +402,4 @@ def read_bvh(path: str | Path) -> BVHMotion:
     if "\x00" in text:
         raise BVHError(f"{path}: binary data, not a BVH text file")
     # The text check of the MOTION block on the raw bytes: a view, no second encoding of the text.
-    return _parse_bvh(text, str(path), plain=_plain_text(raw))
+    return _parse_bvh(text, str(path), plain=_plain_text(raw), raw=raw)

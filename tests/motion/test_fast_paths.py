@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from adamorph import geometry as geo
 from adamorph.motion import bvh, skeleton
+from adamorph.motion.decimals import read_decimals
 from adamorph.motion.resample import output_times
 from tests.conftest import RUN, WALK
 from tests.motion.test_bvh import TINY
@@ -95,3 +96,30 @@ def test_bvh_positions_subset_matches_full_fk() -> None:
             joint = motion.skeleton.parents[joint]
     assert _same_bits(sub_pos[:, sorted(wanted)], pos[:, sorted(wanted)])
     assert np.isnan(sub_pos[:, [j for j in range(len(motion.skeleton.names)) if j not in wanted]]).all()
+
+
+def test_compiled_decimals_are_strtod_values() -> None:
+    for path in (WALK, RUN):
+        raw = path.read_bytes()
+        start = raw.index(b"\n", raw.index(b"Frame Time:")) + 1
+        reference = np.fromstring(raw[start:].decode(), dtype=np.float64, sep=" ")
+        assert _same_bits(read_decimals(raw, start, reference.size), reference)
+    rng = np.random.default_rng(5)
+    values = np.concatenate([rng.normal(0, 100, 20_000), rng.normal(0, 1e-4, 5_000), [0.0, -0.0, 1.0, 1e9]])
+    for form in ("%.6f", "%.3f", "%.15g", "%.6e", "%.12E", "%+.2f"):
+        text = "\t".join(form % v for v in values) + "\r\n"
+        assert _same_bits(read_decimals(text.encode(), 0, values.size),
+                          np.fromstring(text, dtype=np.float64, sep=" "))
+
+
+@pytest.mark.parametrize("text", ["1 2 nan", "1 inf 2", "0x10 1 2", "1 2.5.3 1", "1 2 3e", "1 - 2",
+                                  "1 2 6.61995e-29", "1 2 12345678901234567890", "1 2 3,", "1 2\x0b3"])
+def test_compiled_decimals_leave_other_text_to_numpy(text: str) -> None:
+    assert read_decimals(text.encode(), 0, 3) is None
+
+
+def test_compiled_decimals_count_every_number() -> None:
+    assert read_decimals(b"1 2 3 4", 0, 3) is None  # more numbers than expected
+    assert read_decimals(b"1 2", 0, 3) is None
+    assert read_decimals(b"xx 1 .5 5.", 3, 3).tolist() == [1.0, 0.5, 5.0]
+    assert np.signbit(read_decimals(b"-0.000000", 0, 1)[0])
