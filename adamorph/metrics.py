@@ -18,12 +18,12 @@ from adamorph.motion.skeleton import JOINT_INDEX, SMPL_BODY_PARENTS
 from adamorph.robots.robot import Robot
 from adamorph.robots.trajectory import RobotTrajectory
 
-SELF_COLLISION_DEPTH_M = 0.01
+SELF_COLLISION_DEPTH_M = 0.01  # ignore grazing contacts (mesh hulls touch at rest on many models)
 # The consistency PCCs correlate *envelopes*: finite differences of captured rotations carry
 # frame-to-frame noise (visible in every Bandai clip) that no retargeter should reproduce, so both
 # signals get the same Gaussian low-pass (sigma 67 ms = 2 frames at 30 fps) before correlating.
 # ``*_raw`` keys report the unfiltered figures too.
-ENVELOPE_SIGMA_S = 2.0 / 30.0  # ignore grazing contacts (mesh hulls touch at rest on many models)
+ENVELOPE_SIGMA_S = 2.0 / 30.0
 
 
 def pearson(a: np.ndarray, b: np.ndarray) -> float:
@@ -34,9 +34,7 @@ def pearson(a: np.ndarray, b: np.ndarray) -> float:
 
 def envelope_pcc(human: np.ndarray, robot: np.ndarray, fps: float) -> tuple[float, float]:
     """(filtered, raw) Pearson correlation of two per-frame signals."""
-    sigma = ENVELOPE_SIGMA_S * fps
-    smooth = (gaussian_filter1d(human, sigma, mode="nearest"), gaussian_filter1d(robot, sigma, mode="nearest"))
-    return pearson(*smooth), pearson(human, robot)
+    return pearson(envelope(human, fps), envelope(robot, fps)), pearson(human, robot)
 
 
 def speed(positions: np.ndarray, fps: float) -> np.ndarray:
@@ -66,6 +64,24 @@ def driving_joints(robot: Robot, missing: list[str]) -> list[int]:
 
 def robot_activity(dof_pos: np.ndarray, fps: float) -> np.ndarray:
     return np.abs(np.diff(dof_pos, axis=0)).mean(axis=1) * fps
+
+
+def tracked_point_positions(robot: Robot, root_pos: np.ndarray, root_rot: np.ndarray, dof_pos: np.ndarray,
+                            points: np.ndarray | None = None) -> np.ndarray:
+    """(T, M, 3) world positions of the points that track the SMPL joints (``point_m`` in the
+    robot file, or ``points`` (M, 3) in the mapped bodies' frames); root_rot (T, 3, 3)."""
+    points = robot.tracked_points if points is None else np.asarray(points)
+    body_pos, body_rot = robot.fk(root_pos, geo.matrix_to_quat_wxyz(root_rot), dof_pos)
+    return body_pos + np.einsum("tmij,mj->tmi", body_rot, points)
+
+
+def keypoint_error(robot: Robot, traj: RobotTrajectory, target_positions: np.ndarray) -> np.ndarray:
+    """(T,) mean distance (m) of the tracked points to their scaled human targets (T, M, 3)."""
+    if traj.num_frames != len(target_positions):
+        raise ValueError(f"{traj.robot}: {traj.num_frames} frames, targets have {len(target_positions)}")
+    tracked = tracked_point_positions(robot, traj.root_pos, geo.quat_wxyz_to_matrix(traj.root_quat_wxyz),
+                                      traj.dof_pos)
+    return np.linalg.norm(tracked - target_positions, axis=-1).mean(axis=1)
 
 
 def foot_points_world(robot: Robot, traj: RobotTrajectory) -> np.ndarray:
@@ -105,6 +121,22 @@ def self_collision_frames(robot: Robot, traj: RobotTrajectory, stride: int = 1) 
     return frames
 
 
+def consistency_signals(clip: HumanClip, robot: Robot, traj: RobotTrajectory) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The two signal pairs the paper correlates, (human, robot), each (T-1,) unfiltered:
+    ``root_speed`` (m/s) and ``activity`` (human mean joint angular speed over the joints that
+    drive this robot, rad/s; robot mean |dq/dt|)."""
+    if clip.num_frames != traj.num_frames:
+        raise ValueError(f"{traj.robot}: {traj.num_frames} frames, the human clip {clip.num_frames}")
+    human = human_activity(clip.local_rotations, clip.fps, driving_joints(robot, clip.missing_joints))
+    return {"root_speed": (speed(clip.root_position, clip.fps), speed(traj.root_pos, traj.fps)),
+            "activity": (human, robot_activity(traj.dof_pos, traj.fps))}
+
+
+def envelope(signal: np.ndarray, fps: float) -> np.ndarray:
+    """The low-passed signal the PCCs correlate (see ``ENVELOPE_SIGMA_S``)."""
+    return gaussian_filter1d(signal, ENVELOPE_SIGMA_S * fps, mode="nearest")
+
+
 def evaluate(clip: HumanClip, robot: Robot, traj: RobotTrajectory, contacts: np.ndarray | None = None,
              check_self_collision: bool = True) -> dict[str, float]:
     """All metrics of one robot trajectory against its source clip."""
@@ -113,10 +145,9 @@ def evaluate(clip: HumanClip, robot: Robot, traj: RobotTrajectory, contacts: np.
     out["keypoint_error_mm"] = float(traj.keypoint_error_m.mean() * 1000) if traj.keypoint_error_m.size else float("nan")
     lo, hi = traj.joint_range[:, 0], traj.joint_range[:, 1]
     out["limit_violations"] = int(((traj.dof_pos < lo - 1e-9) | (traj.dof_pos > hi + 1e-9)).sum())
-    out["root_speed_pcc"], out["root_speed_pcc_raw"] = envelope_pcc(
-        speed(clip.root_position, clip.fps), speed(traj.root_pos, fps), fps)
-    human = human_activity(clip.local_rotations, clip.fps, driving_joints(robot, clip.missing_joints))
-    out["activity_pcc"], out["activity_pcc_raw"] = envelope_pcc(human, robot_activity(traj.dof_pos, fps), fps)
+    signals = consistency_signals(clip, robot, traj)
+    out["root_speed_pcc"], out["root_speed_pcc_raw"] = envelope_pcc(*signals["root_speed"], fps)
+    out["activity_pcc"], out["activity_pcc_raw"] = envelope_pcc(*signals["activity"], fps)
     feet = foot_points_world(robot, traj)
     out["penetration_mm"] = float(max(0.0, -feet[..., 2].min()) * 1000)
     if contacts is not None and len(contacts) > 1:

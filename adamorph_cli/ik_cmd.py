@@ -7,29 +7,9 @@ from pathlib import Path
 import click
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from adamorph.errors import InputError
-
-METRIC_COLUMNS = (
-    ("keypoint_error_mm", "kp err mm", "{:.1f}"), ("root_speed_pcc", "root PCC", "{:.3f}"),
-    ("activity_pcc", "activity PCC", "{:.3f}"), ("limit_violations", "limit viol.", "{:d}"),
-    ("foot_skate_mps", "skate m/s", "{:.3f}"), ("penetration_mm", "penetr. mm", "{:.1f}"),
-    ("jerk_p95_radps3", "jerk p95", "{:.0f}"), ("self_collision_frames", "self-coll. fr", "{:d}"),
-    ("robot_frames_per_s", "frames/s", "{:.0f}"),
-)
-
-
-def print_metrics(console: Console, table: dict[str, dict[str, float]], title: str) -> None:
-    grid = Table("robot", *(label for _, label, _ in METRIC_COLUMNS), title=title, title_justify="left")
-    for name, row in table.items():
-        cells = []
-        for key, _, fmt in METRIC_COLUMNS:
-            value = row.get(key)
-            cells.append("-" if value is None else fmt.format(int(value) if "d" in fmt else value))
-        grid.add_row(name, *cells)
-    console.print(grid)
-
+from adamorph_cli.tables import print_metrics, result_console
 
 @click.command()
 @click.argument("source", type=click.Path(path_type=Path, dir_okay=False))
@@ -99,7 +79,4 @@ def ik(source: Path, robot_names: tuple[str, ...], output: Path | None, h5_path:
         write_retarget_mcap(output, clip, features, joints, trajectories, {n: get_robot(n) for n in names},
                             {**attrs, "fps": f"{clip.fps:g}", "body_model": clip.body_model})
         click.echo(f"wrote {output}")
-    out = Console()
-    if not out.is_terminal:  # pipes and CI logs: wide enough that no column is cut
-        out = Console(width=170)
-    print_metrics(out, table, f"{clip.name}: {clip.num_frames} frames at {clip.fps:g} fps")
+    print_metrics(result_console(), table, f"{clip.name}: {clip.num_frames} frames at {clip.fps:g} fps")

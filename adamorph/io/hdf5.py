@@ -7,7 +7,8 @@
     /human/root_quat_wxyz      (T, 4) pelvis orientation
     /human/local_quat_wxyz     (T, 21, 4) body joints 1..21 relative to their parents (SMPL rest = identity)
     /human/rest_offsets_m      (22, 3) joint offsets from parent at rest; /human/betas (B,)
-           attrs: joint_names, parents, fps
+           attrs: joint_names, parents, fps, body_model, name, stature_m (subject height from
+                  betas, drives the human->robot scale), missing_joints (SMPL joints the source lacks)
     /robots/<name>/root_pos        (T, 3)  metres
     /robots/<name>/root_quat_wxyz  (T, 4)  MuJoCo order
     /robots/<name>/dof_pos         (T, N)  radians / metres, columns = attrs["joint_names"]
@@ -67,6 +68,8 @@ def write_robot_h5(path: str | Path, trajectories: list[RobotTrajectory], human:
             group.attrs["joint_names"] = list(human.joint_names)
             group.attrs["parents"] = list(human.parents)
             group.attrs["fps"] = human.fps
+            group.attrs["stature_m"] = float(human.stature_m)
+            group.attrs["missing_joints"] = list(human.missing_joints) or [""]  # (h5py: no empty lists)
         robots = h5.create_group("robots")
         for traj in trajectories:
             group = robots.create_group(traj.robot)
@@ -106,6 +109,12 @@ def read_robot_h5(path: str | Path) -> tuple[dict[str, RobotTrajectory], dict[st
                     joint_range=np.asarray(group.attrs["joint_range"]),
                     keypoint_error_m=group["keypoint_error_m"][()], source=str(group.attrs.get("producer", "")))
             human = {k: v[()] for k, v in h5["human"].items()} if "human" in h5 else {}
+            if "human" in h5:  # scalar/list attributes the clip needs (absent in older files)
+                human_attrs = h5["human"].attrs
+                if "stature_m" in human_attrs:
+                    human["stature_m"] = float(human_attrs["stature_m"])
+                if "missing_joints" in human_attrs:
+                    human["missing_joints"] = [str(j) for j in human_attrs["missing_joints"] if str(j)]
         except (KeyError, OSError, TypeError, ValueError) as exc:
             raise HDF5FormatError(f"{path}: damaged robot group ({exc})") from None
     for traj in trajectories.values():

@@ -32,6 +32,7 @@ from scipy.linalg import lapack
 from threadpoolctl import ThreadpoolController
 
 from adamorph import geometry as geo
+from adamorph.metrics import tracked_point_positions
 from adamorph.robots.robot import Robot
 from adamorph.robots.trajectory import RobotTrajectory
 from adamorph.teacher import kernel
@@ -248,8 +249,7 @@ class TeacherSolver:
 
     def tracked_positions(self, p: np.ndarray, rot: np.ndarray, q: np.ndarray) -> np.ndarray:
         """(T, M, 3) world positions of the tracked points of the mapped bodies."""
-        body_pos, body_rot = self.robot.fk(p, geo.matrix_to_quat_wxyz(rot), q)
-        return body_pos + np.einsum("tmij,mj->tmi", body_rot, self.tracked_points)
+        return tracked_point_positions(self.robot, p, rot, q, self.tracked_points)
 
     def _per_frame_start(self, targets: TeacherTargets, p, rot, q, work):
         """A few Levenberg-Marquardt steps of every frame on its own (per-frame terms only: no

@@ -118,7 +118,9 @@ def _clip_from_h5(human: dict, fps: float, name: str) -> HumanClip | None:
                      root_rotation=geo.quat_wxyz_to_matrix(np.asarray(human["root_quat_wxyz"], dtype=np.float64)),
                      local_rotations=geo.quat_wxyz_to_matrix(local),
                      betas=np.asarray(human.get("betas", np.zeros(10)), dtype=np.float64),
-                     rest_offsets=np.asarray(human["rest_offsets_m"], dtype=np.float64), body_model="")
+                     rest_offsets=np.asarray(human["rest_offsets_m"], dtype=np.float64), body_model="",
+                     missing_joints=list(human.get("missing_joints", [])),
+                     stature_m=float(human.get("stature_m", float("nan"))))
 
 
 def load_h5(path: Path) -> Scene:

@@ -110,6 +110,7 @@ def commands_for(case: make_corpus.Case, source: Path, out: Path) -> dict[str, l
             "ik": ["ik", source, "--robots", robot, "--h5", out / "clip.h5", "--workers", "1"],
         }
     viz = {"view": ["view", source, "--save", out / "clip.rrd"],
+           "metrics": ["metrics", source, "--no-self-collision", "--json", out / "metrics.json"],
            "render": ["render", source, "--robot", "all", "-o", out / "clip.mp4", "--width", "32", "--height", "32"]}
     if case.kind == "mcap":
         return {

@@ -1,0 +1,82 @@
+"""Static figures (matplotlib, written atomically): what `adamorph metrics --plot` draws.
+
+One figure per clip: the paper's two consistency signals over time (root speed, whole-body
+activity; human in black, each robot in colour, every curve standardised so that shape, which
+is what the PCC measures, can be compared across robots of different sizes), and a bar chart of
+both PCCs per robot against the targets of the robots issue.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from adamorph.io.atomic import atomic_path
+
+ROOT_PCC_TARGET = 0.97
+ACTIVITY_PCC_TARGET = 0.95
+
+
+def _standardised(signal: np.ndarray) -> np.ndarray:
+    spread = signal.std()
+    return (signal - signal.mean()) / spread if spread > 1e-12 else signal * 0.0
+
+
+def consistency_figure(report, path: str | Path) -> Path:
+    """Write the consistency figure of a ``quality.QualityReport`` to ``path`` (.png/.pdf/.svg)."""
+    import matplotlib  # noqa: PLC0415 - only this command needs it
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    from adamorph.metrics import consistency_signals, envelope  # noqa: PLC0415
+    from adamorph.robots.registry import get_robot  # noqa: PLC0415
+
+    clip, names = report.clip, list(report.trajectories)
+    fps = clip.fps
+    time = np.arange(1, clip.num_frames) / fps
+    fig = plt.figure(figsize=(12, 8.5), layout="constrained")
+    grid = fig.add_gridspec(2, 2, width_ratios=(2.2, 1))
+    axes = {"root_speed": fig.add_subplot(grid[0, 0]), "activity": fig.add_subplot(grid[1, 0])}
+    colours = plt.get_cmap("tab20")(np.linspace(0, 1, max(len(names), 2)))
+    human_drawn = set()
+    for colour, name in zip(colours, names):
+        signals = consistency_signals(clip, get_robot(name), report.trajectories[name])
+        for key, (human, robot) in signals.items():
+            ax = axes[key]
+            if key not in human_drawn:  # (activity: over the joints that drive the first robot)
+                label = "human" if key == "root_speed" else f"human (joints driving {name})"
+                ax.plot(time, _standardised(envelope(human, fps)), color="black", lw=2.4, label=label, zorder=3)
+                human_drawn.add(key)
+            ax.plot(time, _standardised(envelope(robot, fps)), color=colour, lw=1.1, alpha=0.85, label=name)
+    axes["root_speed"].set_title("root speed (standardised envelope)")
+    axes["activity"].set_title("whole-body activity: human mean joint angular speed vs robot mean |dq/dt|")
+    axes["activity"].set_xlabel("time (s)")
+    for ax in axes.values():
+        ax.set_ylabel("z-score")
+        ax.grid(alpha=0.3)
+    axes["root_speed"].legend(fontsize=7, ncol=2, loc="upper right")
+    axes["activity"].legend(handles=axes["activity"].lines[:1], fontsize=7, loc="upper right")
+
+    bars = fig.add_subplot(grid[:, 1])
+    rows = np.arange(len(names))
+    root = [report.metrics[n].get("root_speed_pcc", np.nan) for n in names]
+    activity = [report.metrics[n].get("activity_pcc", np.nan) for n in names]
+    bars.barh(rows - 0.2, root, height=0.4, label="root speed PCC", color="#4c72b0")
+    bars.barh(rows + 0.2, activity, height=0.4, label="activity PCC", color="#dd8452")
+    bars.axvline(ROOT_PCC_TARGET, color="#4c72b0", ls="--", lw=1)
+    bars.axvline(ACTIVITY_PCC_TARGET, color="#dd8452", ls="--", lw=1)
+    bars.set_yticks(rows, names, fontsize=8)
+    bars.invert_yaxis()
+    finite = [v for v in root + activity if np.isfinite(v)]
+    bars.set_xlim(min(0.5, min(finite, default=0.5)) - 0.02, 1.0)
+    bars.set_title("PCC per robot (dashed: targets)")
+    bars.legend(fontsize=8, loc="lower left")
+    fig.suptitle(f"{clip.name or report.source.stem}: {clip.num_frames} frames at {fps:g} fps")
+
+    path = Path(path)
+    with atomic_path(path) as temp:
+        fig.savefig(temp, dpi=110, format=path.suffix.lstrip(".").lower() or "png")
+    plt.close(fig)
+    return path
