@@ -359,25 +359,44 @@ def sliding_cost(planted, weight, foot_xy):
 
 
 @numba.njit(cache=True, nogil=True)
-def scatter_blocks(hess, pairs, next_blocks, solved, ab, u):
-    """Diagonal blocks (upper triangles of hess) and the (t, t+1) coupling blocks, restricted to
-    the ``solved`` unknowns (indices into a frame's n), into LAPACK upper banded storage of
-    block size m = len(solved): A[i, j] (i <= j) lives at ab[u + i - j, j]."""
+def fill_banded(hess, pairs, next_blocks, solved, w_v, w_a, ab, u):
+    """The Gauss-Newton matrix in LAPACK upper banded storage, every band entry written once
+    (no zeroing pass, no second pass for the smoothness bands: the matrix is rebuilt ~5 times
+    per solve and is 5-10 MB, so memory traffic is most of its cost).
+
+    Block size m = len(solved) (indices into a frame's n unknowns), half-band u = 2 m;
+    A[i, j] (i <= j) lives at ab[u + i - j, j]. Column j of frame t holds, top to bottom:
+    frame t-2 (only the acceleration diagonal w_a), frame t-1 (the sliding block
+    next_blocks[k] of pair k = (t-1, t) if any, plus the velocity/acceleration diagonal),
+    frame t (the upper triangle of hess[t] plus the smoothness diagonal). w_v, w_a: (m,)
+    velocity and acceleration weights of the solved unknowns."""
     frames, m = hess.shape[0], solved.shape[0]
+    accel = 1.0 if frames >= 3 else 0.0
+    pair_of = np.full(frames, -1, dtype=np.int64)  # pair_of[t]: index of pair (t, t+1), or -1
+    for k in range(pairs.shape[0]):
+        pair_of[pairs[k]] = k
     for t in range(frames):
-        base = t * m
-        for j in range(m):  # column-major ab: walk down each column
-            sj = solved[j]
-            for i in range(j + 1):
-                ab[u + i - j, base + j] += hess[t, solved[i], sj]
-    for idx in range(pairs.shape[0]):
-        t = pairs[idx]
-        rows, cols = t * m, (t + 1) * m
-        blk = next_blocks[idx]
+        # Smoothness per unknown (rows of w_v D1^T D1 + w_a D2^T D2): how many velocity and
+        # acceleration terms touch frame t, and the couplings to t-1 and t-2.
+        n_vel = (1.0 if t >= 1 else 0.0) + (1.0 if t <= frames - 2 else 0.0)
+        acc_diag = accel * ((1.0 if t <= frames - 3 else 0.0) + (4.0 if 1 <= t <= frames - 2 else 0.0)
+                            + (1.0 if t >= 2 else 0.0))
+        acc_near = accel * ((2.0 if t - 1 <= frames - 3 else 0.0) + (2.0 if t - 1 >= 1 else 0.0))
+        prev = pair_of[t - 1] if t >= 1 else -1
         for j in range(m):
+            col = t * m + j
             sj = solved[j]
-            for i in range(m):
-                ab[u + rows + i - cols - j, cols + j] += blk[solved[i], sj]
+            for r in range(0, m - j):  # frame t-2, unknown a = j + r
+                ab[r, col] = 0.0
+            if t >= 2:
+                ab[0, col] = accel * w_a[j]
+            for r in range(m - j, 2 * m - j):  # frame t-1, unknown a = r - m + j
+                ab[r, col] = next_blocks[prev, solved[r - m + j], sj] if prev >= 0 else 0.0
+            if t >= 1:
+                ab[m, col] += -w_v[j] - acc_near * w_a[j]
+            for r in range(2 * m - j, 2 * m + 1):  # frame t, unknown a = r - 2m + j <= j
+                ab[r, col] = hess[t, solved[r - 2 * m + j], sj]
+            ab[2 * m, col] += n_vel * w_v[j] + acc_diag * w_a[j]
 
 
 @numba.njit(cache=True, nogil=True)

@@ -14,7 +14,7 @@ squared residual blocks, each weighted:
 Joint limits are hard bounds: every step is projected into [q_min, q_max]. The per-frame terms
 and the sliding blocks run in compiled kernels (``kernel.py``). Smoothness and foot sliding
 couple neighbouring frames, so the Gauss-Newton matrix is block-banded with half-band 2n; it is
-scattered straight into LAPACK banded storage and factorised by banded Cholesky (``dpbtrf``) in
+written straight into LAPACK banded storage and factorised by banded Cholesky (``dpbtrf``) in
 O(T n^3) instead of a dense O((T n)^3) solve. A few frame-by-frame steps come first (a dense
 n x n solve per frame, cheap) and late steps reuse a factorisation (chord steps): the schedule
 is in ``_solve``. Frames are never solved one after another, so there is no warm start to
@@ -92,20 +92,17 @@ def warm_up(robot: Robot) -> None:
 class _Banded:
     """Upper banded storage of the (T n x T n) normal matrix, half-band u = 2 n.
 
-    LAPACK keeps A[i, j] (i <= j) at ab[u + i - j, j]; the per-frame and frame-pair blocks are
-    scattered there by ``kernel.scatter_blocks``, the smoothness bands by ``add_band``.
+    LAPACK keeps A[i, j] (i <= j) at ab[u + i - j, j]; ``kernel.fill_banded`` writes the
+    per-frame blocks, the frame-pair (sliding) blocks and the smoothness bands there.
     """
 
-    def __init__(self, frames: int, n: int):
+    def __init__(self, frames: int, n: int, ab: np.ndarray | None = None):
         self.frames, self.n, self.u = frames, n, 2 * n
         # Column-major, as LAPACK stores it: no transposed copy inside the factorisation, and
-        # the per-frame blocks are scattered down contiguous columns.
-        self.ab = np.zeros((self.u + 1, frames * n), order="F")
-
-    def add_band(self, offset_frames: int, values: np.ndarray) -> None:
-        """Per-component diagonal of the block offset_frames apart; values (T - offset, n)."""
-        row = self.u - offset_frames * self.n
-        self.ab[row, offset_frames * self.n:] += values.ravel()
+        # the per-frame blocks are written down contiguous columns. One buffer per solve,
+        # factorised in place (a fresh 5-10 MB array per step cost ~1 ms in page faults).
+        shape = (self.u + 1, frames * n)
+        self.ab = ab if ab is not None and ab.shape == shape else np.zeros(shape, order="F")
 
 
 def _smoothness_gradient(weights: tuple[np.ndarray, np.ndarray], first: np.ndarray, second: np.ndarray,
@@ -120,25 +117,6 @@ def _smoothness_gradient(weights: tuple[np.ndarray, np.ndarray], first: np.ndarr
         grad[1:-1] += -2 * w_a * second
         grad[2:] += w_a * second
     return float((w_v * first**2).sum() + (w_a * second**2).sum())
-
-
-def _smoothness_bands(weights: tuple[np.ndarray, np.ndarray], system: _Banded) -> None:
-    """The (constant) Gauss-Newton matrix of the smoothness terms: three diagonal bands."""
-    w_v, w_a = weights
-    n_frames = system.frames
-    diag = np.zeros((n_frames, len(w_v)))
-    diag[1:] += w_v
-    diag[:-1] += w_v
-    near = np.broadcast_to(-w_v, (n_frames - 1, len(w_v))).copy()
-    if n_frames >= 3:
-        diag[:-2] += w_a
-        diag[1:-1] += 4 * w_a
-        diag[2:] += w_a
-        near[:-1] += -2 * w_a
-        near[1:] += -2 * w_a
-        system.add_band(2, np.broadcast_to(w_a, (n_frames - 2, len(w_a))))
-    system.add_band(0, diag)
-    system.add_band(1, near)
 
 
 class TeacherSolver:
@@ -241,10 +219,11 @@ class TeacherSolver:
     def _assemble(self, work: dict[str, np.ndarray]) -> _Banded:
         """The banded Gauss-Newton matrix from the blocks of the last build (``_evaluate``)."""
         frames = len(work["cost"])
-        system = _Banded(frames, len(self.solved))
+        system = _Banded(frames, len(self.solved), work.get("ab"))
+        work["ab"] = system.ab
         pairs = work["pairs"]
-        kernel.scatter_blocks(work["hess"], pairs, work["next_blocks"][: len(pairs)], self.solved, system.ab, system.u)
-        _smoothness_bands((self.w_smooth[0][self.solved], self.w_smooth[1][self.solved]), system)
+        kernel.fill_banded(work["hess"], pairs, work["next_blocks"][: len(pairs)], self.solved,
+                           self.w_smooth[0][self.solved], self.w_smooth[1][self.solved], system.ab, system.u)
         return system
 
     def tracked_positions(self, p: np.ndarray, rot: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -288,15 +267,16 @@ class TeacherSolver:
         fixed (clipping them after a free step makes the step worse than the model predicts,
         and LM would then reject it and raise the damping).
         """
-        system = self._assemble(work)
         frozen = self._at_limit(grad, q)[:, self.solved]
         frozen = np.flatnonzero(frozen).astype(np.int64)  # flat indices into the solved unknowns
-        kernel.freeze_variables(system.ab, system.u, np.zeros(system.ab.shape[1]), frozen)
-        diag = system.ab[system.u].copy()
-        floor = np.tile(self.absolute_damping[self.solved], system.frames)
+        floor = np.tile(self.absolute_damping[self.solved], len(q))
         for _attempt in range(8):
-            system.ab[system.u] = diag * (1.0 + damping) + floor
-            factor, info = lapack.dpbtrf(system.ab, lower=0, overwrite_ab=0)
+            # Factorised in place: a failed attempt (rare) assembles the matrix again.
+            system = self._assemble(work)
+            kernel.freeze_variables(system.ab, system.u, np.zeros(system.ab.shape[1]), frozen)
+            system.ab[system.u] *= 1.0 + damping
+            system.ab[system.u] += floor
+            factor, info = lapack.dpbtrf(system.ab, lower=0, overwrite_ab=1)
             if info == 0:
                 return factor, frozen, damping
             damping *= 10.0  # not positive definite: damp more

@@ -15,31 +15,37 @@ from adamorph.teacher.solver import HESSIAN, SELF_COLLISION_WEIGHT, TeacherConfi
 from tests.conftest import RUN, WALK_NORMAL
 
 
-def test_banded_assembly_equals_dense():
-    rng = np.random.default_rng(0)
-    frames, n = 5, 4
-    system = _Banded(frames, n)
-    dense = np.zeros((frames * n, frames * n))
+@pytest.mark.parametrize("frames", [1, 2, 3, 6])
+def test_banded_assembly_equals_dense(frames):
+    """fill_banded against the dense matrix built term by term: per-frame blocks, sliding
+    blocks between frame pairs, and the smoothness terms as D^T W D, on a subset of unknowns."""
+    rng = np.random.default_rng(frames)
+    n = 5
+    solved = np.array([0, 1, 3, 4])
+    m = len(solved)
     diag = rng.normal(size=(frames, n, n))
     diag = diag + np.swapaxes(diag, 1, 2)
-    pairs = np.array([0, 2, 3])
-    cross = rng.normal(size=(3, n, n))
-    kernel.scatter_blocks(np.triu(diag), pairs, cross, np.arange(n), system.ab, system.u)
-    band1, band2 = rng.normal(size=(frames - 1, n)), rng.normal(size=(frames - 2, n))
-    system.add_band(1, band1)
-    system.add_band(2, band2)
+    pairs = np.array([k for k in (0, 2, 3) if k < frames - 1], dtype=np.int64)
+    cross = rng.normal(size=(max(len(pairs), 1), n, n))
+    w_v, w_a = rng.uniform(0.1, 1.0, n), rng.uniform(0.1, 1.0, n)
+    system = _Banded(frames, m, np.full((2 * m + 1, frames * m), np.nan, order="F"))  # stale buffer
+    kernel.fill_banded(np.triu(diag), pairs, cross[: len(pairs)], solved, w_v[solved], w_a[solved],
+                       system.ab, system.u)
+    full = np.zeros((frames * n, frames * n))
     for t in range(frames):
-        dense[t * n:(t + 1) * n, t * n:(t + 1) * n] += diag[t]
+        full[t * n:(t + 1) * n, t * n:(t + 1) * n] += diag[t]
     for k, t in enumerate(pairs):
-        dense[t * n:(t + 1) * n, (t + 1) * n:(t + 2) * n] += cross[k]
-    for t in range(frames - 1):
-        dense[t * n + np.arange(n), (t + 1) * n + np.arange(n)] += band1[t]
-    for t in range(frames - 2):
-        dense[t * n + np.arange(n), (t + 2) * n + np.arange(n)] += band2[t]
+        full[t * n:(t + 1) * n, (t + 1) * n:(t + 2) * n] += cross[k]
+    first = np.diff(np.eye(frames), axis=0)  # (T-1, T) velocity rows
+    second = np.diff(np.eye(frames), n=2, axis=0) if frames >= 3 else np.zeros((0, frames))
+    full += np.kron(first.T @ first, np.diag(w_v)) + np.kron(second.T @ second, np.diag(w_a))
+    keep = (np.arange(frames)[:, None] * n + solved).ravel()
+    dense = np.triu(full[np.ix_(keep, keep)])
     u = system.u
-    for i in range(frames * n):
-        for j in range(i, min(frames * n, i + u + 1)):
-            assert system.ab[u + i - j, j] == pytest.approx(dense[i, j])
+    for i in range(frames * m):
+        for j in range(i, min(frames * m, i + u + 1)):
+            assert system.ab[u + i - j, j] == pytest.approx(dense[i, j], abs=1e-12), (i, j)
+    assert np.isfinite(system.ab).all()  # every entry of the stale buffer was written
 
 
 @pytest.mark.parametrize("name", ["unitree_g1", "fourier_gr1t2", "robotis_op3"])
