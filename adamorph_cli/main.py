@@ -47,12 +47,13 @@ def cli(ctx: click.Context, debug: bool) -> None:
 
 def _register() -> None:
     from adamorph_cli import (  # noqa: PLC0415 - avoid import cycles
-        convert_cmd, ik_cmd, info_cmd, metrics_cmd, render_cmd, robots_cmd, view_cmd,
+        convert_cmd, dataset_cmd, ik_cmd, info_cmd, metrics_cmd, render_cmd, robots_cmd, view_cmd,
     )
 
     cli.add_command(convert_cmd.convert)
     cli.add_command(info_cmd.info)
     cli.add_command(ik_cmd.ik)
+    cli.add_command(dataset_cmd.dataset)
     cli.add_command(metrics_cmd.metrics)
     cli.add_command(robots_cmd.robots)
     cli.add_command(view_cmd.view)

@@ -108,6 +108,7 @@ def commands_for(case: make_corpus.Case, source: Path, out: Path) -> dict[str, l
             "convert": ["convert", source, "-o", out / "clip.mcap"],
             "convert-dir": ["convert", source, "-o", out / "converted"],
             "ik": ["ik", source, "--robots", robot, "--h5", out / "clip.h5", "--workers", "1"],
+            "dataset": ["dataset", "build", source, "-o", out / "dataset", "--robots", robot, "--workers", "1"],
         }
     viz = {"view": ["view", source, "--save", out / "clip.rrd"],
            "metrics": ["metrics", source, "--no-self-collision", "--json", out / "metrics.json"],
@@ -116,6 +117,7 @@ def commands_for(case: make_corpus.Case, source: Path, out: Path) -> dict[str, l
         return {
             "info": ["info", source],
             "ik": ["ik", source, "--robots", robot, "--h5", out / "clip.h5", "--workers", "1"],
+            "dataset": ["dataset", "build", source, "-o", out / "dataset", "--robots", robot, "--workers", "1"],
             **viz,
         }
     if case.kind == "h5":

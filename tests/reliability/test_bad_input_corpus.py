@@ -34,6 +34,10 @@ def check_success(command: str, out: Path) -> list[str]:
             read_human_mcap(written)
         elif command == "ik":
             read_robot_h5(out / "clip.h5")
+        elif command == "dataset":
+            from adamorph.model.data import TrainingSet
+
+            TrainingSet.load(out / "dataset")
         elif command == "metrics":
             json.loads((out / "metrics.json").read_text())
     except Exception as exc:  # noqa: BLE001 - reported as a problem

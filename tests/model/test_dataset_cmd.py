@@ -1,0 +1,44 @@
+"""`adamorph dataset build / info` on the shipped clips."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from click.testing import CliRunner
+
+from tests.conftest import DATA
+
+
+def _cli(*args) -> tuple[int, str, str]:
+    from adamorph_cli.main import cli
+
+    result = CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
+    return result.exit_code, result.stdout, result.stderr
+
+
+def test_build_info_and_resume(tmp_path: Path) -> None:
+    out = tmp_path / "dataset"
+    args = ("dataset", "build", DATA, "-o", out, "--robots", "robotis_op3", "--limit", "2", "--workers", "1")
+    code, stdout, stderr = _cli(*args)
+    assert code == 0, stderr
+    assert "2 clips labelled now, 0 kept" in stdout
+    code, stdout, _ = _cli(*args)
+    assert code == 0 and "0 clips labelled now, 2 kept" in stdout
+    code, stdout, _ = _cli("dataset", "info", out)
+    assert code == 0 and "robotis_op3" in stdout and "matches this installation" in stdout
+    assert sorted(p.name for p in (out / "clips").iterdir()) == ["bandai_bye_normal.h5", "bandai_run_normal.h5"]
+
+
+def test_bad_arguments_are_one_line_errors(tmp_path: Path) -> None:
+    a_file = tmp_path / "file.txt"
+    a_file.write_text("x")
+    for args, expect in [
+        (("dataset", "build", DATA, "-o", a_file, "--robots", "robotis_op3"), "not a folder"),
+        (("dataset", "build", DATA, "-o", DATA / "inside", "--robots", "robotis_op3"), "inside the inputs"),
+        (("dataset", "build", tmp_path / "none", "-o", tmp_path / "d"), "no such file"),
+        (("dataset", "build", DATA, "-o", tmp_path / "d", "--robots", "no_such_robot"), "unknown robot"),
+        (("dataset", "info", tmp_path), "not an adamorph dataset"),
+    ]:
+        code, _, stderr = _cli(*args)
+        assert code == 2 and expect in stderr and len(stderr.strip().splitlines()) == 1, (args, stderr)
+    assert not (tmp_path / "d").exists() and not (DATA / "inside").exists()
