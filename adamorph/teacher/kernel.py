@@ -189,8 +189,30 @@ def _accumulate(jac, res, w, cols, c0, c1, hess, grad, with_hess):
         grad[ca] += w * (jac[0, a] * res[0] + jac[1, a] * res[1] + jac[2, a] * res[2])
         if not with_hess:
             continue
+        wa0, wa1, wa2 = w * jac[0, a], w * jac[1, a], w * jac[2, a]
+        row = hess[ca]
         for b in range(a, m):  # columns are sorted, so (ca, cb) is in the upper triangle
-            hess[ca, cols[c0 + b]] += w * (jac[0, a] * jac[0, b] + jac[1, a] * jac[1, b] + jac[2, a] * jac[2, b])
+            row[cols[c0 + b]] += wa0 * jac[0, b] + wa1 * jac[1, b] + wa2 * jac[2, b]
+
+
+@numba.njit(cache=True, nogil=True)
+def _accumulate_pose(jac, res, rot_res, w_p, w_r, cols, c0, c1, hess, grad, with_hess):
+    """``_accumulate`` of a position (jac rows 0-2, res) and a rotation residual (rows 3-5,
+    rot_res) on the same columns in one pass: half the scattered read-modify-writes of hess,
+    which are what the per-frame build spends its time on."""
+    m = c1 - c0
+    for a in range(m):
+        ca = cols[c0 + a]
+        grad[ca] += w_p * (jac[0, a] * res[0] + jac[1, a] * res[1] + jac[2, a] * res[2]) \
+            + w_r * (jac[3, a] * rot_res[0] + jac[4, a] * rot_res[1] + jac[5, a] * rot_res[2])
+        if not with_hess:
+            continue
+        pa0, pa1, pa2 = w_p * jac[0, a], w_p * jac[1, a], w_p * jac[2, a]
+        ra0, ra1, ra2 = w_r * jac[3, a], w_r * jac[4, a], w_r * jac[5, a]
+        row = hess[ca]
+        for b in range(a, m):
+            row[cols[c0 + b]] += pa0 * jac[0, b] + pa1 * jac[1, b] + pa2 * jac[2, b] \
+                + ra0 * jac[3, b] + ra1 * jac[4, b] + ra2 * jac[5, b]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -213,7 +235,7 @@ def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, j
     axis_w = np.zeros((max(ndof, 1), 3))
     anchor_w = np.zeros((max(ndof, 1), 3))
     qrel = np.empty(max(ndof, 1))
-    jac = np.empty((3, n))
+    jac = np.empty((6, n))  # rows 0-2 position, 3-5 rotation
     x = np.empty(3)
     res = np.empty(3)
     err = np.empty((3, 3))
@@ -250,21 +272,23 @@ def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, j
             if build:
                 c0, c1 = column_ptr[m], column_ptr[m + 1]
                 _point_jacobian(x, root_pos, columns, c0, c1, joint_hinge, axis_w, anchor_w, jac)
-                _accumulate(jac, res, w_pos[m], columns, c0, c1, hess[t], grad[t], with_hess)
                 if w_rot[m] > 0.0:
-                    for c in range(c0, c1):
+                    for c in range(c0, c1):  # rotation rows 3..5 of the same columns
                         col = columns[c]
                         out = c - c0
                         if col < 3:
-                            jac[0, out], jac[1, out], jac[2, out] = 0.0, 0.0, 0.0
+                            jac[3, out], jac[4, out], jac[5, out] = 0.0, 0.0, 0.0
                         elif col < 6:
                             for i in range(3):
-                                jac[i, out] = 1.0 if i == col - 3 else 0.0
+                                jac[3 + i, out] = 1.0 if i == col - 3 else 0.0
                         else:
                             k = col - 6
                             for i in range(3):
-                                jac[i, out] = axis_w[k, i] if joint_hinge[k] else 0.0
-                    _accumulate(jac, rot_res, w_rot[m], columns, c0, c1, hess[t], grad[t], with_hess)
+                                jac[3 + i, out] = axis_w[k, i] if joint_hinge[k] else 0.0
+                    _accumulate_pose(jac, res, rot_res, w_pos[m], w_rot[m], columns, c0, c1, hess[t], grad[t],
+                                     with_hess)
+                else:
+                    _accumulate(jac, res, w_pos[m], columns, c0, c1, hess[t], grad[t], with_hess)
         keypoint_error[t] = kp / max(num_mapped, 1)
         for f in range(foot_ids.shape[0]):
             b = foot_ids[f]
@@ -437,19 +461,20 @@ def solve_frame_blocks(hess, grad, damping, floor, frozen, delta):
                 y[i] = 0.0
         ok = True
         for j in range(n):  # upper Cholesky A = U^T U, U stored in a's upper triangle
-            s = a[j, j]
+            # Row j of U from the rows above it: contiguous row updates (vectorised), and rows
+            # with a zero coupling (held joints, unrelated limbs) are skipped.
             for k in range(j):
-                s -= a[k, j] * a[k, j]
-            if s <= 0.0:
+                f = a[k, j]
+                if f != 0.0:
+                    for i in range(j, n):
+                        a[j, i] -= f * a[k, i]
+            if a[j, j] <= 0.0:
                 ok = False
                 break
-            d = np.sqrt(s)
+            d = np.sqrt(a[j, j])
             a[j, j] = d
             for i in range(j + 1, n):
-                s = a[j, i]
-                for k in range(j):
-                    s -= a[k, j] * a[k, i]
-                a[j, i] = s / d
+                a[j, i] /= d
         if not ok:
             for i in range(n):
                 delta[t, i] = 0.0
