@@ -42,8 +42,8 @@ def build(inputs: tuple[Path, ...], output: Path, robot_names: tuple[str, ...], 
       adamorph dataset build examples/data -o out/dataset --robots unitree_g1,booster_t1
       adamorph dataset build ~/bandai/data -o ~/datasets/bandai --robots all     # ~25 min on 2 cores
     """
-    from adamorph.model.dataset import build_dataset  # noqa: PLC0415 - heavy imports after --help
-    from adamorph.motion.load import MAX_OUTPUT_FPS, LoadOptions, find_motion_files  # noqa: PLC0415
+    from adamorph.model.dataset import build_dataset, find_sources  # noqa: PLC0415 - heavy imports after --help
+    from adamorph.motion.load import MAX_OUTPUT_FPS, LoadOptions  # noqa: PLC0415
     from adamorph.teacher.batch import resolve_robot_names  # noqa: PLC0415
 
     if not 0 < fps <= MAX_OUTPUT_FPS:
@@ -51,8 +51,7 @@ def build(inputs: tuple[Path, ...], output: Path, robot_names: tuple[str, ...], 
     for item in inputs:
         if not item.exists():
             raise InputError(f"{item}: no such file or directory")
-    sources = find_motion_files(list(inputs)) + [p for p in inputs if p.is_file() and p.suffix.lower() == ".mcap"]
-    sources = [s for s in dict.fromkeys(sources) if s.suffix.lower() in (".bvh", ".npz", ".mcap")]
+    sources = find_sources(inputs)
     if limit > 0:
         sources = sources[:limit]
     if not sources:
@@ -74,7 +73,8 @@ def build(inputs: tuple[Path, ...], output: Path, robot_names: tuple[str, ...], 
         def progress(clip_id: str, done: int, total: int) -> None:
             bar.update(task, completed=done, total=total, name=clip_id)
 
-        report = build_dataset(sources, output, names, LoadOptions(fps=fps), workers=workers, progress=progress)
+        report = build_dataset(sources, output, names, LoadOptions(fps=fps), workers=workers, progress=progress,
+                               strict=bool(click.get_current_context().obj.get("debug")))
     if report.built or report.kept:
         click.echo(f"{output}: {len(report.built)} clips labelled now, {len(report.kept)} kept from earlier runs, "
                    f"{report.frames:,} frames x {len(names)} robots ({report.seconds:.1f} s)")

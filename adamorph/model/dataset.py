@@ -120,6 +120,21 @@ def _check_or_write_settings(folder: Path, settings: DatasetSettings) -> None:
         stream.write(json.dumps(settings.to_json(), indent=2).encode())
 
 
+SOURCE_SUFFIXES = (".bvh", ".npz", ".mcap")
+
+
+def find_sources(inputs: Iterable[Path]) -> list[Path]:
+    """Files as given, folders searched recursively for BVH, AMASS npz and convert's MCAP
+    files (sorted); each file once."""
+    found: list[Path] = []
+    for item in inputs:
+        if item.is_dir():
+            found.extend(sorted(p for p in item.rglob("*") if p.suffix.lower() in SOURCE_SUFFIXES and p.is_file()))
+        else:
+            found.append(item)
+    return list(dict.fromkeys(found))
+
+
 def clip_ids(sources: list[Path]) -> list[str]:
     """One file-name-safe id per source: the stem where stems are unique, else the path
     relative to the sources' common folder (``a/b/c.bvh`` -> ``a__b__c``)."""
@@ -179,6 +194,7 @@ class _Task:
     settings: DatasetSettings
     options: LoadOptions
     config: object  # TeacherConfig
+    strict: bool = False  # re-raise unexpected errors (the CLI's --debug)
 
 
 def _label(task: _Task) -> tuple[str, Path, int | None, str]:
@@ -210,6 +226,11 @@ def _label(task: _Task) -> tuple[str, Path, int | None, str]:
         return task.clip_id, task.source, None, str(exc)
     except OSError as exc:
         return task.clip_id, task.source, None, describe_os_error(exc, task.target)
+    except Exception as exc:  # noqa: BLE001 - one clip must not end a corpus run; strict re-raises
+        if task.strict:
+            raise
+        return task.clip_id, task.source, None, (f"{task.source}: internal error ({type(exc).__name__}: {exc}); "
+                                                 f"please report it (--debug shows the traceback)")
 
 
 def _remove_stale_temp_files(*folders: Path) -> None:
@@ -222,12 +243,13 @@ def _remove_stale_temp_files(*folders: Path) -> None:
 
 def build_dataset(sources: Iterable[Path], folder: Path, robots: list[str], options: LoadOptions = LoadOptions(),
                   config=None, workers: int | None = None,
-                  progress: Callable[[str, int, int], None] | None = None) -> BuildReport:
+                  progress: Callable[[str, int, int], None] | None = None, strict: bool = False) -> BuildReport:
     """Label every source (BVH, AMASS npz, convert's MCAP) for every robot into ``folder``.
 
     Clips finished by an earlier build with the same settings are kept; bad sources are recorded
     in the report (and index.json) and skipped. ``workers`` processes (default: one per core)
-    take one clip each. ``progress(clip_id, done, total)`` is called after every clip.
+    take one clip each. ``progress(clip_id, done, total)`` is called after every clip. An
+    unexpected error in one clip is recorded as that clip's failure unless ``strict``.
     """
     from adamorph.robots.registry import get_robot  # noqa: PLC0415
     from adamorph.teacher.solver import TeacherConfig, warm_up  # noqa: PLC0415
@@ -260,7 +282,7 @@ def build_dataset(sources: Iterable[Path], folder: Path, robots: list[str], opti
         if frames is not None:
             report.kept.append((clip_id, source, frames))
         else:
-            tasks.append(_Task(clip_id, source, target, digest, settings, options, config))
+            tasks.append(_Task(clip_id, source, target, digest, settings, options, config, strict))
     total, done = len(tasks), 0
     if tasks:
         for name in robots:  # compiled once here, inherited by forked workers

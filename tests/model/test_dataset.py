@@ -140,3 +140,30 @@ def test_registry_and_format_mismatch_are_refused(built, tmp_path) -> None:
         TrainingSet.load(copy)
     with pytest.raises(DatasetError, match="no labels for robot"):
         TrainingSet.load(built, robots=["atlas"])
+
+
+def test_unexpected_errors_fail_one_clip_not_the_run(sources, tmp_path, monkeypatch) -> None:
+    from adamorph.teacher import solver
+
+    real = solver.TeacherSolver.solve
+
+    def flaky(self, targets):
+        if len(targets.positions) == 50:  # the wave clip only
+            raise FloatingPointError("simulated solver failure")
+        return real(self, targets)
+
+    monkeypatch.setattr(solver.TeacherSolver, "solve", flaky)
+    report = build_dataset(sources, tmp_path / "dataset", ROBOTS[:1], workers=1)
+    assert [c[0] for c in report.built] == [sources[0].stem, sources[2].stem]
+    assert "internal error (FloatingPointError: simulated solver failure)" in report.failed[0][1]
+    with pytest.raises(FloatingPointError):
+        build_dataset(sources[1:2], tmp_path / "strict", ROBOTS[:1], workers=1, strict=True)
+
+
+def test_find_sources_includes_mcap(tmp_path) -> None:
+    from adamorph.model.dataset import find_sources
+
+    (tmp_path / "a").mkdir()
+    for name in ("a/x.bvh", "a/y.mcap", "a/z.npz", "a/notes.txt"):
+        (tmp_path / name).write_text("")
+    assert [p.name for p in find_sources([tmp_path, tmp_path / "a" / "x.bvh"])] == ["x.bvh", "y.mcap", "z.npz"]
