@@ -52,6 +52,25 @@ def output_path_for(source: Path, output_dir: Path) -> Path:
     return output_dir / f"{source.stem}.mcap"
 
 
+class _Resolver:
+    """``Path.resolve()`` as a string, resolving each folder once: a batch has thousands of files
+    in a few folders, and a full resolve (an lstat per path component, then a stat) was ~40 us per
+    file for the inputs and as much again for the outputs. Only the last component is looked at
+    per file; a link there (or an odd name) takes the full resolve, so the result is the same."""
+
+    def __init__(self) -> None:
+        self._folders: dict[str, str] = {}
+
+    def __call__(self, path: Path) -> str:
+        parent, name = os.path.split(str(path))
+        if name in ("", ".", "..") or os.path.islink(path):
+            return str(path.resolve())
+        folder = self._folders.get(parent)
+        if folder is None:
+            folder = self._folders[parent] = str(Path(parent or ".").resolve())
+        return os.path.join(folder, name)
+
+
 def convert_files(
     sources: Iterable[Path],
     output_dir: Path,
@@ -66,11 +85,12 @@ def convert_files(
     report = ConvertReport()
     sources = list(sources)
     outputs_seen: dict[Path, Path] = {}
-    resolved_inputs = {s.resolve() for s in sources}
+    resolve = _Resolver()
+    resolved_inputs = {resolve(s) for s in sources}
     for source in sources:
         output = single_output or output_path_for(source, output_dir)
         try:
-            if output.resolve() in resolved_inputs:
+            if resolve(output) in resolved_inputs:
                 raise InputError(f"{output}: output would overwrite an input file (choose another -o)")
             if output in outputs_seen:
                 raise InputError(f"{source}: output name {output.name} already used by {outputs_seen[output]}")

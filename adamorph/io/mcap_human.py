@@ -121,8 +121,12 @@ class HumanStream:
     def __init__(self, clip: HumanClip, features: CanonicalFeatures, joint_positions: np.ndarray) -> None:
         _check_shapes(clip, features, joint_positions)
         self.clip, self.features, self.joint_positions = clip, features, joint_positions
-        self.root_quat_xyzw = geo.matrix_to_quat_xyzw(clip.root_rotation)
-        self.local_quat_xyzw = geo.matrix_to_quat_xyzw(clip.local_rotations)
+        # One conversion for all joints (SciPy converts each matrix on its own, so the values are
+        # those of two calls; its per-call overhead was ~15 us of a short clip's fixed cost).
+        rotations = np.concatenate([np.asarray(clip.root_rotation, dtype=np.float64)[:, None],
+                                    np.asarray(clip.local_rotations, dtype=np.float64)], axis=1)
+        quats = geo.matrix_to_quat_xyzw(rotations)
+        self.root_quat_xyzw, self.local_quat_xyzw = quats[:, 0], quats[:, 1:]
         self._channels: dict[str, int] = {}
 
     def open(self, writer: FrameBatchMcapWriter) -> list[tuple[int, bytes]]:

@@ -165,7 +165,7 @@ class _PendingChunk:
                  index: dict[int, np.ndarray]) -> None:
         self.compressed = compressed  # -> (compressed bytes, crc32 of the uncompressed bytes)
         self.start_time, self.end_time, self.size = start_time, end_time, size
-        self.index = index  # channel -> (n, 2) uint64 [log time, offset in chunk]
+        self.index = index  # channel -> (n, 2) little-endian uint64 [log time, offset in chunk]
 
 
 INLINE_COMPRESS_BYTES = 8 << 20
@@ -190,6 +190,14 @@ def _compress(data: memoryview, level: int) -> tuple[bytes, int]:
     return compressor.compress(data), zlib.crc32(data)
 
 
+# Chunk record up to its compressed records: opcode, record length, start and end time,
+# uncompressed size and CRC, compression name (length-prefixed), compressed size.
+_CHUNK_HEAD = struct.Struct("<BQQQQII4sQ")
+_CHUNK_BODY_FIXED = _CHUNK_HEAD.size - 9  # the record length excludes opcode + length
+_MESSAGE_INDEX_HEAD = struct.Struct("<BQHI")
+FLUSH_BYTES = 1 << 20  # output kept back before it is handed to the stream (see ``_emit``)
+
+
 class FrameBatchMcapWriter:
     """Write an MCAP file whose messages arrive as batches of frames (one message per channel each).
 
@@ -206,27 +214,49 @@ class FrameBatchMcapWriter:
         self._pending: deque[_PendingChunk] = deque()
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
+        # Their record bytes, as written: the summary repeats them.
+        self._schema_records: list[bytes] = []
+        self._channel_records: list[bytes] = []
         self._chunk_indexes: list[ChunkIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._message_counts: dict[int, int] = defaultdict(int)
         self._message_start_time: int | None = None
         self._message_end_time = 0
         self._finished = False
-        self._write_record(Header(profile=profile, library=library), magic=True)
+        self._unflushed: list[bytes] = []
+        self._unflushed_bytes = 0
+        self._offset = stream.tell()  # of the next byte written, kept here rather than asked
+        self._emit(MCAP0_MAGIC)
+        self._write_record(Header(profile=profile, library=library))
+
+    # -- output ----------------------------------------------------------------------------------
+    def _emit(self, data: bytes | memoryview) -> None:
+        """Append ``data`` to the file. Held back and handed over in one ``write``: a short clip
+        is ~30 records and index pieces, and a stream write plus ``tell`` per piece cost more
+        than joining them (only ``write`` is asked of the stream, as before)."""
+        self._unflushed.append(data)
+        self._offset += len(data)
+        self._unflushed_bytes += len(data)
+        if self._unflushed_bytes >= FLUSH_BYTES:
+            self._flush()
+
+    def _flush(self) -> None:
+        if self._unflushed:
+            self._stream.write(b"".join(self._unflushed))
+            self._unflushed.clear()
+            self._unflushed_bytes = 0
 
     # -- records ---------------------------------------------------------------------------------
-    def _write_record(self, record: object, magic: bool = False) -> tuple[int, int]:
+    def _write_record(self, record: object) -> tuple[int, bytes]:
         data = _record_bytes(record)
-        if magic:
-            self._stream.write(MCAP0_MAGIC)
-        offset = self._stream.tell()
-        self._stream.write(data)
-        return offset, len(data)
+        offset = self._offset
+        self._emit(data)
+        return offset, data
 
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
         schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
         self._schemas.append(schema)
-        self._write_record(schema)
+        self._schema_records.append(self._write_record(schema)[1])
         return schema.id
 
     def schema_id(self, name: str, encoding: str, data: bytes) -> int:
@@ -241,12 +271,12 @@ class FrameBatchMcapWriter:
         channel = Channel(id=len(self._channels), topic=topic, message_encoding=message_encoding,
                           schema_id=schema_id, metadata=dict(metadata or {}))
         self._channels.append(channel)
-        self._write_record(channel)
+        self._channel_records.append(self._write_record(channel)[1])
         return channel.id
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        offset, length = self._write_record(Metadata(name=name, metadata=dict(data)))
-        self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
+        offset, record = self._write_record(Metadata(name=name, metadata=dict(data)))
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(record), name=name))
 
     # -- messages --------------------------------------------------------------------------------
     def add_message(self, channel_id: int, log_time_ns: int, data: bytes) -> None:
@@ -264,7 +294,7 @@ class FrameBatchMcapWriter:
         num_frames = len(log_time_ns)
         if num_frames == 0:
             return
-        if log_time_ns[0] < 0 or (log_time_ns[1:] < log_time_ns[:-1]).any():
+        if log_time_ns[0] < 0 or (num_frames > 1 and (log_time_ns[1:] < log_time_ns[:-1]).any()):
             raise ValueError("log times must be non-negative and non-decreasing")
         sequence = first_sequence + np.arange(num_frames, dtype=np.int64)
         rows = FrameTable(num_frames)
@@ -288,15 +318,17 @@ class FrameBatchMcapWriter:
         blob, row_starts = rows.to_bytes()
         for start, stop in self._chunk_bounds(row_starts):
             begin = int(row_starts[start])
+            times = log_time_ns[start:stop]
+            row_offsets = row_starts[start:stop] - begin
             index = {}
             for channel, rel in record_starts.items():
                 entries = np.empty((stop - start, 2), dtype="<u8")
-                entries[:, 0] = log_time_ns[start:stop]
-                entries[:, 1] = row_starts[start:stop] - begin + (rel if isinstance(rel, int) else rel[start:stop])
+                entries[:, 0] = times
+                entries[:, 1] = row_offsets + (rel if isinstance(rel, int) else rel[start:stop])
                 index[channel] = entries
             data = memoryview(blob)[begin : int(row_starts[stop])]
             self._pending.append(_PendingChunk(
-                self._submit(data), int(log_time_ns[start]), int(log_time_ns[stop - 1]), len(data), index))
+                self._submit(data), int(times[0]), int(times[-1]), len(data), index))
         if self._message_start_time is None:
             self._message_start_time = int(log_time_ns[0])
         self._message_end_time = max(self._message_end_time, int(log_time_ns[-1]))
@@ -322,26 +354,25 @@ class FrameBatchMcapWriter:
 
     def _write_chunk(self, chunk: _PendingChunk) -> None:
         compressed, crc = chunk.compressed.result()
-        compression = b"zstd"
-        body = struct.pack("<QQQI", chunk.start_time, chunk.end_time, chunk.size, crc)
-        body += struct.pack("<I", len(compression)) + compression + struct.pack("<Q", len(compressed))
-        chunk_start = self._stream.tell()
-        self._stream.write(struct.pack("<BQ", Opcode.CHUNK, len(body) + len(compressed)))
-        self._stream.write(body)
-        self._stream.write(compressed)
-        chunk_length = self._stream.tell() - chunk_start
+        chunk_start = self._offset
+        self._emit(_CHUNK_HEAD.pack(Opcode.CHUNK, _CHUNK_BODY_FIXED + len(compressed), chunk.start_time,
+                                    chunk.end_time, chunk.size, crc, 4, b"zstd", len(compressed)))
+        self._emit(compressed)
+        index_start = self._offset
         index_offsets: dict[int, int] = {}
-        index_start = self._stream.tell()
+        index_records: list[bytes] = []
+        offset = index_start
         for channel_id, entries in chunk.index.items():
-            index_offsets[channel_id] = self._stream.tell()
-            payload = np.ascontiguousarray(entries, dtype="<u8").tobytes()
-            self._stream.write(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(payload), channel_id,
-                                           len(payload)))
-            self._stream.write(payload)
+            payload = entries.tobytes()
+            index_offsets[channel_id] = offset
+            index_records.append(_MESSAGE_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + len(payload), channel_id,
+                                                          len(payload)) + payload)
+            offset += len(index_records[-1])
+        self._emit(b"".join(index_records))
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=chunk.start_time, message_end_time=chunk.end_time,
-            chunk_start_offset=chunk_start, chunk_length=chunk_length,
-            message_index_offsets=index_offsets, message_index_length=self._stream.tell() - index_start,
+            chunk_start_offset=chunk_start, chunk_length=index_start - chunk_start,
+            message_index_offsets=index_offsets, message_index_length=self._offset - index_start,
             compression="zstd", compressed_size=len(compressed), uncompressed_size=chunk.size))
 
     # -- summary ---------------------------------------------------------------------------------
@@ -356,43 +387,47 @@ class FrameBatchMcapWriter:
         finally:
             self._cancel_pending()
         self._write_record(DataEnd(data_section_crc=0))  # 0 = not computed (allowed by the spec)
-        summary_start = self._stream.tell()
-        builder = RecordBuilder()
+        summary_start = self._offset
+        summary: list[bytes] = []
         offsets: list[SummaryOffset] = []
+        size = 0
 
-        def group(opcode: Opcode, records: Sequence[object]) -> None:
+        def group(opcode: Opcode, records: Sequence[bytes]) -> None:
+            nonlocal size
             if not records:
                 return
-            start = builder.count
-            for record in records:
-                builder.write(_record_bytes(record))
+            start = size
+            summary.extend(records)
+            size += sum(map(len, records))
             offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
-                                         group_length=builder.count - start))
+                                         group_length=size - start))
 
-        group(Opcode.SCHEMA, self._schemas)
-        group(Opcode.CHANNEL, self._channels)
-        group(Opcode.STATISTICS, [Statistics(
+        group(Opcode.SCHEMA, self._schema_records)
+        group(Opcode.CHANNEL, self._channel_records)
+        group(Opcode.STATISTICS, [_record_bytes(Statistics(
             message_count=sum(self._message_counts.values()), schema_count=len(self._schemas),
             channel_count=len(self._channels), attachment_count=0,
             metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
             message_start_time=self._message_start_time or 0, message_end_time=self._message_end_time,
-            channel_message_counts=dict(self._message_counts))])
-        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
-        group(Opcode.METADATA_INDEX, self._metadata_indexes)
-        summary_offset_start = summary_start + builder.count
-        for offset in offsets:
-            builder.write(_record_bytes(offset))
-        summary = builder.end()
-        crc = zlib.crc32(summary)
+            channel_message_counts=dict(self._message_counts)))])
+        group(Opcode.CHUNK_INDEX, [_record_bytes(index) for index in self._chunk_indexes])
+        group(Opcode.METADATA_INDEX, [_record_bytes(index) for index in self._metadata_indexes])
+        summary_offset_start = summary_start + size
+        summary.extend(_record_bytes(offset) for offset in offsets)
+        summary_bytes = b"".join(summary)
+        crc = zlib.crc32(summary_bytes)
         crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start), crc)
-        self._stream.write(summary)
+        self._emit(summary_bytes)
         self._write_record(Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
                                   summary_crc=crc))
-        self._stream.write(MCAP0_MAGIC)
+        self._emit(MCAP0_MAGIC)
+        self._flush()
 
     def abort(self) -> None:
-        """Stop background work without writing anything more (on errors)."""
+        """Stop background work without writing anything more (on errors; output still held back
+        is dropped: the file is incomplete either way)."""
         self._finished = True
+        self._unflushed.clear()
         self._cancel_pending()
 
     def _cancel_pending(self) -> None:
@@ -446,7 +481,7 @@ def write_frame_streams(out: BinaryIO, log_time_ns: np.ndarray, streams: Sequenc
             writer.add_frames(np.zeros(1, dtype=np.int64),
                               [(channel, FrameTable(1).constant(data)) for channel, data in once])
         frame_bytes = max(1, sum(stream.frame_bytes() for stream in streams))
-        batch_frames = int(np.clip(TARGET_BATCH_BYTES // frame_bytes, 16, max(16, max_batch_frames)))
+        batch_frames = int(min(max(TARGET_BATCH_BYTES // frame_bytes, 16), max(16, max_batch_frames)))
         for start in range(0, len(log_time_ns), batch_frames):
             batch = slice(start, min(start + batch_frames, len(log_time_ns)))
             tables = [table for stream in streams for table in stream.frame_tables(log_time_ns[batch], batch)]

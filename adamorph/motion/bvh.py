@@ -155,24 +155,25 @@ class BVHMotion:
     def forward_kinematics_by_joint(self, position_joints: list[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``forward_kinematics`` joint-major: rotations (J, T, 3, 3) and positions (J, T, 3)."""
         local_rot, local_trans = self._local_transforms_by_joint()
-        parents = self.skeleton.parents
+        parents = tuple(self.skeleton.parents)
         wanted = _with_ancestors(parents, position_joints)
+        roots, rotation_runs, position_runs = _fk_plan(parents, None if wanted is None else frozenset(wanted))
         global_rot = np.empty_like(local_rot)
         global_pos = np.empty_like(local_trans) if wanted is None else np.full_like(local_trans, np.nan)
-        moved = np.empty(local_trans.shape[1:] + (1,))
-        for joint, parent in enumerate(parents):  # parents come first in a BVH file
-            if parent < 0:
-                global_rot[joint] = local_rot[joint]
-                global_pos[joint] = local_trans[joint]
-                continue
-            np.matmul(global_rot[parent], local_rot[joint], out=global_rot[joint])
-            if wanted is None or joint in wanted:
-                np.matmul(global_rot[parent], local_trans[joint, :, :, None], out=moved)
-                np.add(global_pos[parent], moved[..., 0], out=global_pos[joint])
+        for root in roots:
+            global_rot[root] = local_rot[root]
+            global_pos[root] = local_trans[root]
+        # Each run is one numpy call over several joints (strided views), each frame and joint the
+        # same 3x3 product as a loop over joints (checked against one in the tests).
+        for joints, parent_rows in rotation_runs:
+            np.matmul(global_rot[parent_rows], local_rot[joints], out=global_rot[joints])
+        for joints, parent_rows in position_runs:
+            moved = np.matmul(global_rot[parent_rows], local_trans[joints][..., None])
+            np.add(global_pos[parent_rows], moved[..., 0], out=global_pos[joints])
         return global_rot, global_pos
 
 
-def _with_ancestors(parents: list[int], joints: list[int] | None) -> set[int] | None:
+def _with_ancestors(parents: list[int] | tuple[int, ...], joints: list[int] | None) -> set[int] | None:
     if joints is None:
         return None
     wanted: set[int] = set()
@@ -181,6 +182,61 @@ def _with_ancestors(parents: list[int], joints: list[int] | None) -> set[int] | 
             wanted.add(joint)
             joint = parents[joint]
     return wanted
+
+
+_Run = tuple[slice, slice]  # (joints, their parents): strided rows of the joint-major arrays
+
+
+@functools.lru_cache(maxsize=64)
+def _fk_plan(parents: tuple[int, ...],
+             wanted: frozenset[int] | None) -> tuple[tuple[int, ...], tuple[_Run, ...], tuple[_Run, ...]]:
+    """The roots, then FK's rotation and position products (the latter for ``wanted`` only) as
+    runs of joints, one numpy call each, computed once per rig: a BVH lists joints depth first,
+    so a joint's parent is usually the joint before it and no two neighbours can share a call;
+    joints of the same depth can, where both they and their parents are evenly spaced (left and
+    right limbs) or they share a parent. The Bandai Namco rig's 21 rotation products take 12
+    calls, its 9 position products 5 (a numpy call costs more than the products of short clips)."""
+    depth: list[int] = []
+    for parent in parents:  # parents come first in a BVH file
+        depth.append(0 if parent < 0 else depth[parent] + 1)
+    roots = [j for j, parent in enumerate(parents) if parent < 0]
+    levels: dict[int, list[int]] = {}
+    for joint, level in enumerate(depth):
+        if level > 0:
+            levels.setdefault(level, []).append(joint)
+    rotation_runs: list[_Run] = []
+    position_runs: list[_Run] = []
+    for level in sorted(levels):
+        rotation_runs += _strided_runs(levels[level], parents)
+        placed = [j for j in levels[level] if wanted is None or j in wanted]
+        position_runs += _strided_runs(placed, parents)
+    return tuple(roots), tuple(rotation_runs), tuple(position_runs)  # (cached: read-only)
+
+
+def _strided_runs(joints: list[int], parents: tuple[int, ...]) -> list[_Run]:
+    """``joints`` (one depth, ascending) as few runs as a greedy search finds: each run's joints
+    j0 + k s and parents p0 + k ps (ps = 0: one shared parent) are arithmetic sequences."""
+    remaining = list(joints)
+    runs: list[_Run] = []
+    while remaining:
+        first, parent = remaining[0], parents[remaining[0]]
+        left = set(remaining)
+        best = (1, 1, 0)  # (count, joint step, parent step)
+        for other in remaining[1:]:
+            step, parent_step = other - first, parents[other] - parent
+            if parent_step < 0:
+                continue
+            count = 2
+            while first + count * step in left and parents[first + count * step] == parent + count * parent_step:
+                count += 1
+            if count > best[0]:
+                best = (count, step, parent_step)
+        count, step, parent_step = best
+        members = [first + k * step for k in range(count)]
+        runs.append((slice(first, members[-1] + 1, step),
+                     slice(parent, parent + parent_step * (count - 1) + 1, parent_step or 1)))
+        remaining = [j for j in remaining if j not in members]
+    return runs
 
 
 _TOKEN = re.compile(r"\S+")
@@ -331,9 +387,8 @@ def parse_bvh(text: str, path: str = "<string>") -> BVHMotion:
     return _parse_bvh(text, path)
 
 
-def _parse_bvh(text: str, path: str, plain: bool | None = None, raw: bytes | None = None) -> BVHMotion:
-    """``parse_bvh``; ``plain``: ``_plain_text`` of the whole file, if the caller knows it;
-    ``raw``: the file's bytes (with ``plain`` true, their offsets are the text's)."""
+def _parse_bvh(text: str, path: str, raw: bytes | None = None) -> BVHMotion:
+    """``parse_bvh``; ``raw``: the bytes ``text`` was decoded from, if read from a file."""
     motion_at = text.find("MOTION")
     if motion_at < 0:
         raise BVHError(f"{path}: no MOTION section (not a BVH file, or truncated)")
@@ -358,11 +413,15 @@ def _parse_bvh(text: str, path: str, plain: bool | None = None, raw: bytes | Non
     if width == 0:
         raise BVHError(f"{path}: skeleton has no channels")
     values = None
-    if raw is not None and plain:
+    if raw is not None and len(raw) == len(text):
+        # One byte per character (ASCII, or a latin-1 decode), so the text's offsets are the
+        # bytes'. The compiled reader takes nothing but plain decimals and whitespace, so where it
+        # succeeds the block is plain text whatever the header holds: no ``_plain_text`` pass
+        # over the whole file first (~0.5 us per frame).
         values = read_decimals(raw, match.end(), declared * width)
     if values is None:
         body = text[match.end():]
-        values = _motion_values(body, plain)
+        values = _motion_values(body, None if raw is None else _plain_text(raw))
     if values is None:
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # numpy warns (not raises) when it meets unparsable text
@@ -401,5 +460,4 @@ def read_bvh(path: str | Path) -> BVHMotion:
             raise BVHError(f"{path}: not a text file") from None
     if "\x00" in text:
         raise BVHError(f"{path}: binary data, not a BVH text file")
-    # The text check of the MOTION block on the raw bytes: a view, no second encoding of the text.
-    return _parse_bvh(text, str(path), plain=_plain_text(raw), raw=raw)
+    return _parse_bvh(text, str(path), raw=raw)

@@ -24,6 +24,8 @@ from __future__ import annotations
 
 from adamorph.errors import InputError
 
+import math
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
@@ -70,7 +72,7 @@ def detect_up_axis(positions: np.ndarray, head: int, feet: list[int]) -> str:
 
 
 _MAP_KEYS: dict[int, tuple[JointMap, dict, dict, tuple]] = {}
-_MAPPINGS: dict[tuple, dict[int, int]] = {}
+_MAPPINGS: dict[tuple, _MappedJoints] = {}
 
 
 def _joint_map_key(joint_map: JointMap) -> tuple:
@@ -88,16 +90,32 @@ def _joint_map_key(joint_map: JointMap) -> tuple:
     return entry[3]
 
 
-def _joint_mapping(names: tuple[str, ...], joint_map: JointMap) -> dict[int, int]:
-    """SMPL joint -> capture joint index, once per (rig joint names, map); callers copy it."""
+class _MappedJoints:
+    """A mapping (SMPL joint -> capture joint index) and the joint lists ``bvh_to_clip`` derives
+    from it, built once per (rig joint names, map): a corpus repeats a few rigs. Read-only."""
+
+    def __init__(self, capture_of: dict[int, int]) -> None:
+        self.capture_of = capture_of
+        self.mapped = sorted(capture_of)  # SMPL joints driven by a capture joint ...
+        self.columns = [capture_of[j] for j in self.mapped]  # ... and those capture joints
+        self.unmapped = [j for j in range(NUM_BODY_JOINTS) if j not in capture_of]  # parents first
+        self.identity_locals = [j - 1 for j in range(1, NUM_BODY_JOINTS) if j not in capture_of]
+        self.foot_smpl = [JOINT_INDEX[n] for n in FOOT_JOINTS if JOINT_INDEX[n] in capture_of]
+        self.feet = [capture_of[j] for j in self.foot_smpl]
+        self.missing = [SMPL_BODY_JOINTS[j] for j in self.unmapped]
+
+
+def _joint_mapping(names: tuple[str, ...], joint_map: JointMap) -> _MappedJoints:
+    """SMPL joint -> capture joint index, once per (rig joint names, map); callers copy the dict."""
     key = (names, _joint_map_key(joint_map))
     mapping = _MAPPINGS.get(key)
     if mapping is None:
         by_plain = {strip_namespace(n): i for i, n in enumerate(names)}
-        mapping = {}
+        capture_of = {}
         for smpl_name, capture_name in joint_map.joints.items():
             if strip_namespace(capture_name) in by_plain:
-                mapping[JOINT_INDEX[smpl_name]] = by_plain[strip_namespace(capture_name)]
+                capture_of[JOINT_INDEX[smpl_name]] = by_plain[strip_namespace(capture_name)]
+        mapping = _MappedJoints(capture_of)
         if len(_MAPPINGS) >= 256:
             _MAPPINGS.clear()
         _MAPPINGS[key] = mapping
@@ -110,10 +128,10 @@ class CaptureAligner:
     def __init__(self, motion: BVHMotion, joint_map: JointMap):
         self.motion = motion
         self.joint_map = joint_map
-        capture_of = _joint_mapping(tuple(motion.skeleton.names), joint_map)
-        self.capture_of: dict[int, int] = dict(capture_of)  # SMPL joint -> capture joint index
+        self.joints = _joint_mapping(tuple(motion.skeleton.names), joint_map)
+        self.capture_of: dict[int, int] = dict(self.joints.capture_of)  # SMPL joint -> capture joint index
         self.smpl_of = {c: j for j, c in self.capture_of.items()}
-        self.missing = [SMPL_BODY_JOINTS[j] for j in range(NUM_BODY_JOINTS) if j not in self.capture_of]
+        self.missing = list(self.joints.missing)
 
     # Built only when the T-pose is (re)computed, i.e. on an alignment-cache miss.
     @cached_property
@@ -209,13 +227,23 @@ def fit_betas(body: BodyModel, capture_distances: dict[tuple[int, int], float]) 
     return least_squares(residuals, np.zeros(body.num_betas), method="lm").x
 
 
-_ALIGNMENT_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+@dataclass(frozen=True)
+class _Alignment:
+    betas: np.ndarray
+    tpose: np.ndarray  # (J, 3, 3) capture-world orientation of each capture joint in the T-pose
+    tpose_right: np.ndarray  # (K, 3, 3) (G_c^T)^T C^T for the mapped capture joints (``columns``)
+    rest_offsets: np.ndarray  # body.rest_offsets(betas); clips get a copy
+    stature_m: float
+
+
+_ALIGNMENT_CACHE: dict[tuple, _Alignment] = {}
 _ALIGNMENT_CACHE_SIZE = 256
 
 
 def _fitted_alignment(aligner: CaptureAligner, body: BodyModel, scale: float, world: np.ndarray, up: str,
-                      betas: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """(betas, T-pose orientations) for this skeleton; cached by everything they depend on.
+                      betas: np.ndarray | None) -> _Alignment:
+    """Betas, T-pose orientations and what follows from them alone, for this skeleton; cached by
+    everything they depend on.
 
     Both are pure functions of the rig (names, offsets, channel layout), the joint map, the body
     model and the units/up axis, never of the motion. A capture corpus reuses a handful of actor
@@ -243,22 +271,35 @@ def _fitted_alignment(aligner: CaptureAligner, body: BodyModel, scale: float, wo
         }
         betas = fit_betas(body, distances)
     betas = np.asarray(betas, dtype=np.float64)
-    result = (betas, aligner.tpose_orientations(body.rest_joints(betas), world))
+    tpose = aligner.tpose_orientations(body.rest_joints(betas), world)
+    result = _Alignment(betas, tpose, np.swapaxes(tpose[aligner.joints.columns], -1, -2) @ world.T,
+                        body.rest_offsets(betas), body.stature(betas))
     if len(_ALIGNMENT_CACHE) >= _ALIGNMENT_CACHE_SIZE:
         _ALIGNMENT_CACHE.pop(next(iter(_ALIGNMENT_CACHE)))
     _ALIGNMENT_CACHE[key] = result
     return result
 
 
+_LOCAL_RUNS = body_runs(range(1, NUM_BODY_JOINTS))  # L_j = R_parent^T R_j for every body joint
 MAX_BONE_M = 10.0  # one bone of a human skeleton, generously; beyond this the units or OFFSETs are wrong
+
+
+_LONGEST_BONES: dict[tuple, float | None] = {}  # (parents, offsets bytes) -> longest bone, file units
 
 
 def _check_bone_lengths(motion: BVHMotion, scale: float) -> None:
     """Refuse a rest skeleton no body can be fitted to (the fit would overflow, not fail)."""
     skel = motion.skeleton
-    bones = [j for j, parent in enumerate(skel.parents) if parent >= 0]
-    longest = float(np.abs(skel.offsets[bones]).max()) * scale if bones else 0.0
-    if not np.isfinite(longest) or longest > MAX_BONE_M:
+    key = (tuple(skel.parents), skel.offsets.tobytes())  # kept per rig: a corpus repeats a few
+    if key not in _LONGEST_BONES:
+        bones = [j for j, parent in enumerate(skel.parents) if parent >= 0]
+        longest_units = float(np.abs(skel.offsets[bones]).max()) if bones else None
+        if len(_LONGEST_BONES) >= 256:
+            _LONGEST_BONES.clear()
+        _LONGEST_BONES[key] = longest_units
+    longest_units = _LONGEST_BONES[key]
+    longest = longest_units * scale if longest_units is not None else 0.0
+    if not math.isfinite(longest) or longest > MAX_BONE_M:
         raise CaptureError(f"{motion.path}: a bone of the skeleton is {longest:.3g} m long, not a human "
                            f"(corrupt OFFSET, or wrong --units?)")
 
@@ -278,7 +319,8 @@ def bvh_to_clip(
         raise CaptureError(f"{motion.path}: file units unknown (joint map {joint_map.name!r} has no 'units'); pass --units")
     _check_bone_lengths(motion, scale)
     cap = aligner.capture_of
-    feet = [cap[JOINT_INDEX[n]] for n in FOOT_JOINTS if JOINT_INDEX[n] in cap]
+    joints = aligner.joints
+    feet = joints.feet
     head = cap.get(JOINT_INDEX["head"], cap.get(JOINT_INDEX["neck"], cap[JOINT_INDEX["left_shoulder"]]))
     up = up_axis or joint_map.up_axis
     # Capture positions are read only at the root, the feet and (to detect the up axis) the head.
@@ -288,35 +330,34 @@ def bvh_to_clip(
     up = up or detect_up_axis(capture_pos.transpose(1, 0, 2), head, feet)
     world = UP_TO_WORLD[up]
 
-    betas, tpose = _fitted_alignment(aligner, body, scale, world, up, betas)
+    alignment = _fitted_alignment(aligner, body, scale, world, up, betas)
+    betas = alignment.betas
     num_frames = motion.num_frames
     global_rot = np.empty((NUM_BODY_JOINTS, num_frames, 3, 3))
-    mapped = sorted(cap)
-    columns = [cap[j] for j in mapped]
     # R_j = C G_c (G_c^T)^T C^T for all mapped joints. The right factor is one matrix per joint, so
     # that product is a single (3T, 3) @ (3, 3) BLAS call per joint rather than T 3x3 ones (the
-    # same dot products, so the same bits: checked over the whole corpus).
-    rotated = world @ capture_rot  # every joint: cheaper than gathering the mapped ones first
-    tpose_right = np.swapaxes(tpose[columns], -1, -2) @ world.T
-    for k, (j, c) in enumerate(zip(mapped, columns)):
-        np.matmul(rotated[c].reshape(-1, 3), tpose_right[k], out=global_rot[j].reshape(-1, 3))
-    for j in range(NUM_BODY_JOINTS):
-        if j not in cap:  # parents come first in SMPL order, so the parent is already set
-            global_rot[j] = global_rot[SMPL_BODY_PARENTS[j]]
+    # same dot products, so the same bits: checked over the whole corpus), all joints in one
+    # stacked numpy call (the same BLAS call per joint as a loop over them, ~30 us less per file).
+    rotated = np.matmul(world, capture_rot[joints.columns])
+    global_rot[joints.mapped] = np.matmul(rotated.reshape(len(joints.columns), 3 * num_frames, 3),
+                                          alignment.tpose_right).reshape(-1, num_frames, 3, 3)
+    for j in joints.unmapped:  # parents come first in SMPL order, so the parent is already set
+        global_rot[j] = global_rot[SMPL_BODY_PARENTS[j]]
     # L_j = R_parent^T R_j, over runs of joints whose parents are consecutive too (no gather).
     local = np.empty((NUM_BODY_JOINTS - 1, num_frames, 3, 3))
-    for child, count, parent, shared in body_runs(range(1, NUM_BODY_JOINTS)):
+    for child, count, parent, shared in _LOCAL_RUNS:
         parent_rot = global_rot[parent : parent + 1] if shared else global_rot[parent : parent + count]
         np.matmul(np.swapaxes(parent_rot, -1, -2), global_rot[child : child + count],
                   out=local[child - 1 : child - 1 + count])
-    local[[j - 1 for j in range(1, NUM_BODY_JOINTS) if j not in cap]] = np.eye(3)  # exact, not R^T R
+    if joints.identity_locals:
+        local[joints.identity_locals] = np.eye(3)  # exact, not R^T R
 
     root_position = capture_pos[cap[0]] @ world.T * scale
-    rest_offsets = body.rest_offsets(betas)
+    rest_offsets = alignment.rest_offsets.copy()
     # Ground match: the body model's limbs differ from the capture's by millimetres to centimetres;
     # shift the pelvis so the lowest body-model foot joint over the clip sits where the capture's is.
-    foot_smpl = [JOINT_INDEX[n] for n in FOOT_JOINTS if JOINT_INDEX[n] in cap]
-    smpl_feet = joint_positions(root_position, global_rot[0], local, rest_offsets, foot_smpl, joint_major=True)
+    smpl_feet = joint_positions(root_position, global_rot[0], local, rest_offsets, joints.foot_smpl,
+                                joint_major=True)
     feet_pos = np.ascontiguousarray(capture_pos[feet].transpose(1, 0, 2))  # (T, feet, 3), as it always was
     capture_floor = (feet_pos @ world.T)[..., 2].min() * scale
     root_position[:, 2] += capture_floor - smpl_feet[..., 2].min()
@@ -334,5 +375,5 @@ def bvh_to_clip(
         source_format="bvh",
         source_fps=motion.fps,
         missing_joints=aligner.missing,
-        stature_m=body.stature(betas),
+        stature_m=alignment.stature_m,
     )

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
@@ -106,7 +106,7 @@ def load_motion(path: str | Path, options: LoadOptions = LoadOptions()) -> Human
     else:
         raise InputError(f"{path}: unsupported file type {suffix or '(none)'} (expected .bvh or .npz)")
     check_plausible(clip, path)
-    clip = replace(clip, name=path.stem)
+    clip.name = path.stem  # our own new clip: no copy (dataclasses.replace is ~5 us a file)
     return resample_clip(clip, options.fps)
 
 

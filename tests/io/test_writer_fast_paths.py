@@ -6,7 +6,7 @@ import numpy as np
 from mcap.data_stream import RecordBuilder
 from mcap.records import ChunkIndex, Footer, Metadata, MetadataIndex, Statistics, SummaryOffset
 
-from adamorph.io import encoders, wire
+from adamorph.io import encoders, mcap_human, wire
 from adamorph.io.mcap_human import frame_log_times_ns
 from adamorph.io.mcap_writer import _pack_summary_record
 
@@ -47,3 +47,31 @@ def test_cached_stamped_layout_is_the_general_layout(random_clip) -> None:  # no
         fast = encoders._stamped_arrays_table(times, numbers, *arrays)
         general = encoders._stamped_fields(wire.timestamp_table(times), numbers, arrays)
         assert _rows(fast) == _rows(general)
+
+
+def test_one_quaternion_conversion_is_two(random_clip) -> None:  # noqa: ANN001
+    from adamorph import geometry as geo
+
+    clip, features, joints = random_clip
+    stream = mcap_human.HumanStream(clip, features, joints)
+    for fast, matrices in ((stream.root_quat_xyzw, clip.root_rotation), (stream.local_quat_xyzw, clip.local_rotations)):
+        assert np.array_equal(np.ascontiguousarray(fast).view(np.uint64),
+                              geo.matrix_to_quat_xyzw(matrices).view(np.uint64))
+
+
+def test_held_back_output_is_what_immediate_writes_give(random_clip, tmp_path, monkeypatch) -> None:  # noqa: ANN001
+    """The writer keeps its small records back and hands them over together: the same bytes as
+    handing each over at once (FLUSH_BYTES = 1), with several chunks and batches."""
+    from adamorph.io import mcap_writer
+
+    clip, features, joints = random_clip
+    monkeypatch.setattr(mcap_human, "BATCH_FRAMES", 50)  # three batches
+    outputs = []
+    for flush_bytes in (mcap_writer.FLUSH_BYTES, 1):
+        monkeypatch.setattr(mcap_writer, "FLUSH_BYTES", flush_bytes)
+        path = tmp_path / f"flush{flush_bytes}.mcap"
+        mcap_human.write_human_mcap(path, clip, features, joints, {"k": "v"})
+        outputs.append(path.read_bytes())
+    assert outputs[0] == outputs[1]
+    back, _, _, metadata = mcap_human.read_human_mcap(tmp_path / "flush1.mcap")
+    assert np.array_equal(back.root_position, clip.root_position) and metadata["k"] == "v"
