@@ -9,6 +9,7 @@ from pathlib import Path
 
 from adamorph import __version__
 from adamorph.errors import InputError, describe_os_error
+from adamorph.io.atomic import exit_cleanly_on_sigterm
 from adamorph.motion.clip import HumanClip
 from adamorph.motion.features import compute_features
 from adamorph.motion.load import LoadOptions, load_motion
@@ -71,40 +72,94 @@ class _Resolver:
         return os.path.join(folder, name)
 
 
+_Outcome = tuple[int, Path, Path, int | None, str]  # (input index, input, output, frames or None, error)
+
+
+def _convert_group(group: list[tuple[int, Path, Path]], options: LoadOptions) -> list[_Outcome]:
+    """Convert sources that share one output name, in order: the first that converts takes the
+    name, the ones after it are refused (a group is one task, so workers never race for a name)."""
+    outcomes: list[_Outcome] = []
+    taken_by: Path | None = None
+    for index, source, output in group:
+        if taken_by is not None:
+            outcomes.append((index, source, output, None,
+                             f"{source}: output name {output.name} already used by {taken_by}"))
+            continue
+        try:
+            clip = load_motion(source, options)
+            write_clip_mcap(clip, output, durable=False)  # one os.sync() for the batch, in convert_files
+            outcomes.append((index, source, output, clip.num_frames, ""))
+            taken_by = source
+        except InputError as exc:
+            outcomes.append((index, source, output, None, str(exc)))
+        except OSError as exc:
+            outcomes.append((index, source, output, None, describe_os_error(exc, output)))
+    return outcomes
+
+
+def _convert_task(args: tuple[list[tuple[int, Path, Path]], LoadOptions]) -> list[_Outcome]:
+    return _convert_group(*args)
+
+
+def _warm_up() -> None:
+    """Import the writer and load the compiled BVH number reader before forking, so each worker
+    does not repeat it (~0.3 s per process)."""
+    from adamorph.io import mcap_human  # noqa: F401, PLC0415
+    from adamorph.motion.decimals import read_decimals  # noqa: PLC0415
+
+    read_decimals(b"0", 0, 1)
+
+
 def convert_files(
     sources: Iterable[Path],
     output_dir: Path,
     options: LoadOptions = LoadOptions(),
     progress: Callable[[Path], None] | None = None,
     single_output: Path | None = None,
+    workers: int = 1,
 ) -> ConvertReport:
     """Convert every source into ``output_dir``; a bad file is recorded and skipped, never fatal.
 
-    ``single_output`` names the file for a one-source call (``-o clip.mcap``).
+    ``single_output`` names the file for a one-source call (``-o clip.mcap``). ``workers`` > 1
+    converts in that many forked processes (files in the report keep the input order).
     """
     report = ConvertReport()
     sources = list(sources)
-    outputs_seen: dict[Path, Path] = {}
     resolve = _Resolver()
     resolved_inputs = {resolve(s) for s in sources}
-    for source in sources:
+    groups: dict[Path, list[tuple[int, Path, Path]]] = {}  # output -> its sources, in input order
+    outcomes: dict[int, _Outcome] = {}
+
+    def collect(results: list[_Outcome]) -> None:
+        for outcome in results:
+            outcomes[outcome[0]] = outcome
+            if progress is not None:
+                progress(outcome[1])
+
+    for index, source in enumerate(sources):
         output = single_output or output_path_for(source, output_dir)
-        try:
-            if resolve(output) in resolved_inputs:
-                raise InputError(f"{output}: output would overwrite an input file (choose another -o)")
-            if output in outputs_seen:
-                raise InputError(f"{source}: output name {output.name} already used by {outputs_seen[output]}")
-            clip = load_motion(source, options)
-            write_clip_mcap(clip, output, durable=False)  # one os.sync() for the batch, below
-            outputs_seen[output] = source
-            report.converted.append((source, output, clip.num_frames))
-        except InputError as exc:
-            report.failed.append((source, str(exc)))
-        except OSError as exc:
-            report.failed.append((source, describe_os_error(exc, output)))
-        if progress is not None:
-            progress(source)
+        if resolve(output) in resolved_inputs:
+            collect([(index, source, output, None, f"{output}: output would overwrite an input file (choose another -o)")])
+        else:
+            groups.setdefault(output, []).append((index, source, output))
+    tasks = [(group, options) for group in groups.values()]
+    if workers > 1 and len(tasks) > 1:
+        import multiprocessing as mp  # noqa: PLC0415
+
+        _warm_up()
+        workers = min(workers, len(tasks))
+        with mp.get_context("fork").Pool(workers, initializer=exit_cleanly_on_sigterm) as pool:
+            for results in pool.imap(_convert_task, tasks, chunksize=max(1, len(tasks) // (workers * 16))):
+                collect(results)
+    else:
+        for task in tasks:
+            collect(_convert_task(task))
+    for index in range(len(sources)):
+        _, source, output, frames, error = outcomes[index]
+        if error:
+            report.failed.append((source, error))
+        else:
+            report.converted.append((source, output, frames))
     if report.converted:
         os.sync()
     return report
-

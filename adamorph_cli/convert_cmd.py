@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 from pathlib import Path
 
 import click
@@ -28,8 +29,10 @@ from adamorph.motion.load import DEFAULT_FPS, MAX_OUTPUT_FPS, LoadOptions, find_
               help="Folder with your SMPL/SMPL-H/SMPL-X model files for the exact body "
                    "(default: embedded SMPL-X skeleton calibration).")
 @click.option("--source-fps", type=float, help="Frame rate of AMASS files that do not store one.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Processes converting files in parallel (default: one per CPU core).")
 def convert(inputs: tuple[Path, ...], output: Path, fps: float, joint_map: Path | None, units: str | None,
-            up_axis: str | None, body_model_dir: Path | None, source_fps: float | None) -> None:
+            up_axis: str | None, body_model_dir: Path | None, source_fps: float | None, workers: int | None) -> None:
     """Convert BVH capture logs and AMASS npz files into MCAP logs.
 
     INPUTS are files or directories (searched recursively for .bvh and .npz). Bad files are
@@ -70,6 +73,7 @@ def convert(inputs: tuple[Path, ...], output: Path, fps: float, joint_map: Path 
                   disable=len(sources) < 2) as bar:
         task = bar.add_task("convert", total=len(sources), name="")
         report = convert_files(sources, output_dir, options, single_output=output if single_file else None,
+                               workers=workers or os.cpu_count() or 1,
                                progress=lambda p: bar.update(task, advance=1, name=p.name))
     for source, target, frames in report.converted:
         click.echo(f"{source} -> {target} ({frames} frames at {fps:g} fps)")

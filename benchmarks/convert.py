@@ -1,10 +1,12 @@
 """Conversion throughput on the Bandai Namco corpus: BVH -> MCAP and AMASS npz -> MCAP.
 
-    python benchmarks/convert.py [--bvh-dir DIR] [--limit N] [--workers W]
+    python benchmarks/convert.py [--bvh-dir DIR] [--limit N] [--workers W] [--out-dir DIR]
 
 BVH: every clip under DIR (default: the unpacked shared corpus) is converted to MCAP with the
-library's `convert_files` (the code `adamorph convert` runs), W processes each taking a share
-of the files. AMASS: the same clips, first written as SMPL-H AMASS npz files (at 120 Hz, as
+library's `convert_files` and W worker processes, the code `adamorph convert DIR -o OUT` runs
+(its final os.sync() included). Outputs go to a temporary folder under --out-dir (default: the
+system temp folder, on disk here; a tmpfs such as /dev/shm measures the conversion without the
+disk, whose write-back makes back-to-back runs on this VM vary by up to 20 %). AMASS: the same clips, first written as SMPL-H AMASS npz files (at 120 Hz, as
 AMASS ships most sets, so the 120 -> 30 Hz SLERP resample is on the clock), then converted.
 Prints input frames per second for both, measured in this one run.
 """
@@ -28,22 +30,12 @@ DEFAULT_DIRS = [Path("/work/data/Bandai-Namco-Research-Motiondataset-1/data"),
                 Path("/work/data/Bandai-Namco-Research-Motiondataset-2/data")]
 
 
-def _convert_share(args: tuple[list[Path], Path]) -> int:
-    sources, out_dir = args
-    report = convert_files(sources, out_dir)
-    assert not report.failed, report.failed[:3]
-    return report.frames
-
-
 def timed_convert(sources: list[Path], out_dir: Path, workers: int, frames_in: int) -> float:
-    shares = [(sources[k::workers], out_dir) for k in range(workers)]
     start = time.perf_counter()
-    if workers == 1:
-        _convert_share(shares[0])
-    else:
-        with mp.get_context("fork").Pool(workers) as pool:
-            pool.map(_convert_share, shares)
-    return frames_in / (time.perf_counter() - start)
+    report = convert_files(sources, out_dir, workers=workers)
+    elapsed = time.perf_counter() - start
+    assert not report.failed, report.failed[:3]
+    return frames_in / elapsed
 
 
 def main() -> None:
@@ -51,6 +43,7 @@ def main() -> None:
     parser.add_argument("--bvh-dir", type=Path, nargs="*", default=[d for d in DEFAULT_DIRS if d.exists()])
     parser.add_argument("--limit", type=int, default=0, help="use only the first N clips (0: all)")
     parser.add_argument("--workers", type=int, default=mp.cpu_count())
+    parser.add_argument("--out-dir", type=Path, default=None, help="where the temporary output folder goes")
     args = parser.parse_args()
     sources = find_motion_files(args.bvh_dir)
     sources = [s for s in sources if s.suffix.lower() == ".bvh"]
@@ -59,7 +52,7 @@ def main() -> None:
     if not sources:
         raise SystemExit("no BVH files found; unpack the shared corpus or pass --bvh-dir")
     frames = sum(int(s.read_text().split("Frames:", 1)[1].split(maxsplit=1)[0]) for s in sources)
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory(dir=args.out_dir) as tmp:
         tmp = Path(tmp)
         (tmp / "bvh").mkdir()
         bvh_rate = timed_convert(sources, tmp / "bvh", args.workers, frames)

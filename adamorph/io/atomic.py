@@ -110,3 +110,14 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
             raise _renamed(exc, temp, target) from None
         raise
     _fsync_directory(target.parent)
+
+
+def exit_cleanly_on_sigterm() -> None:
+    """Make SIGTERM raise SystemExit (a ``multiprocessing.Pool`` initializer): a pool terminates
+    its workers with SIGTERM (after Ctrl-C in the parent, say), whose default action ends the
+    process at once, leaving the temp file of a half-written output behind; as an exception it
+    unwinds through ``atomic_output``, which removes it."""
+    import signal  # noqa: PLC0415
+    import sys  # noqa: PLC0415
+
+    signal.signal(signal.SIGTERM, lambda _signum, _frame: sys.exit(128 + signal.SIGTERM))

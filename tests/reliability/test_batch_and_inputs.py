@@ -74,3 +74,23 @@ def test_successful_runs_leave_inputs_untouched(tmp_path, good_files):
     assert "unitree_g1" in read_robot_h5(tmp_path / "r.h5")[0]
     assert {k: snapshot(p) for k, p in good_files.items()} == before
     assert temp_files(tmp_path) == [] and temp_files(good_files["bvh"].parent) == []
+
+
+def test_parallel_convert_equals_sequential(tmp_path, corpus, good_files):
+    from adamorph.convert import convert_files
+    from adamorph.motion.load import find_motion_files
+
+    source, _ = _mixed_folder(tmp_path, corpus, good_files)
+    (source / "again").mkdir()
+    shutil.copy(good_files["bvh"], source / "again" / "good_a.bvh")  # same output name as good_a
+    files = find_motion_files([source])
+    reports = {}
+    for workers in (1, 2):
+        out = tmp_path / f"out{workers}"
+        out.mkdir()
+        report = convert_files(files, out, workers=workers)
+        reports[workers] = ([(s, t.name, n) for s, t, n in report.converted], report.failed)
+    assert reports[1] == reports[2]
+    assert any("already used" in reason for _, reason in reports[2][1])
+    assert {p.name: p.read_bytes() for p in (tmp_path / "out1").iterdir()} == \
+        {p.name: p.read_bytes() for p in (tmp_path / "out2").iterdir()}

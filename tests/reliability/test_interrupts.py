@@ -111,3 +111,20 @@ def test_sigint_real_convert(tmp_path):
         assert read_human_mcap(target)[0].num_frames == len(frames)
     else:
         assert leftovers(out) == [] and process.returncode != 0
+
+
+def test_sigint_to_the_parent_of_convert_workers_leaves_no_temp_file(tmp_path, good_files):
+    """Only the parent gets SIGINT; the pool then ends its workers with SIGTERM, which must still
+    unwind the worker's half-written output (adamorph.io.atomic.exit_cleanly_on_sigterm)."""
+    source = tmp_path / "in"
+    source.mkdir()
+    for k in range(4):
+        (source / f"clip{k}.bvh").write_bytes(Path(good_files["bvh"]).read_bytes())
+    out = tmp_path / "out"
+    done = _interrupt(["convert", source, "-o", out, "--workers", "2"], out, tmp_path / "marker")
+    assert done.returncode != 0
+    assert "Traceback" not in done.stderr, done.stderr
+    deadline = time.monotonic() + 10  # the workers exit just after the parent
+    while temp_files(out) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert temp_files(out) == []
