@@ -65,7 +65,7 @@ class TeacherConfig:
     max_factorisations: int = 8  # banded Cholesky factorisations (the expensive part of a step)
     fresh_steps: int = 5  # the first steps each get a fresh factorisation ...
     factor_reuse: int = 6  # ... later ones reuse one factor for up to this many extra steps
-    tolerance: float = 1e-2  # stop when a step lowers the cost by less than this fraction (5e-3: ~20 % slower, cost within 0.3 %)
+    tolerance: float = 5e-3  # stop when a step lowers the cost by less than this fraction (1e-2: ~8 % faster, but up to 6 mm ground penetration left on G1)
     initial_damping: float = 1e-3
 
 
