@@ -58,6 +58,18 @@ def urdf_to_xml(urdf_path: Path, package_dirs: dict[str, Path]) -> str:
     for mesh in root.iter("mesh"):
         if "filename" in mesh.attrib:
             mesh.attrib["filename"] = _resolve_mesh_path(mesh.attrib["filename"], urdf_path.parent, package_dirs)
+    # Visual/collision names must be unique for MuJoCo, which otherwise warns on stderr on every
+    # load (Fourier GR3 names both feet's cylinders alike) and leaves the geom unnamed.
+    seen: set[str] = set()
+    for link in root.iter("link"):
+        for element in [*link.iter("visual"), *link.iter("collision")]:
+            name = element.attrib.get("name")
+            if name is None:
+                continue
+            if name in seen:
+                element.attrib["name"] = unique = f"{name}_{link.attrib.get('name', 'link')}"
+                name = unique
+            seen.add(name)
     for ext in root.findall("mujoco"):
         root.remove(ext)
     # fusestatic=false keeps jointless links (toes, heads, hands) as bodies the map can name.
