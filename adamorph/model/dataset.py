@@ -37,7 +37,7 @@ import h5py
 from adamorph import __version__
 from adamorph.errors import InputError, describe_os_error
 from adamorph.io.atomic import atomic_output, exit_cleanly_on_sigterm
-from adamorph.motion.load import LoadOptions
+from adamorph.motion.load import LoadOptions, find_motion_files
 
 FORMAT = "adamorph-dataset"
 FORMAT_VERSION = 1
@@ -126,13 +126,7 @@ SOURCE_SUFFIXES = (".bvh", ".npz", ".mcap")
 def find_sources(inputs: Iterable[Path]) -> list[Path]:
     """Files as given, folders searched recursively for BVH, AMASS npz and convert's MCAP
     files (sorted); each file once."""
-    found: list[Path] = []
-    for item in inputs:
-        if item.is_dir():
-            found.extend(sorted(p for p in item.rglob("*") if p.suffix.lower() in SOURCE_SUFFIXES and p.is_file()))
-        else:
-            found.append(item)
-    return list(dict.fromkeys(found))
+    return list(dict.fromkeys(find_motion_files(list(inputs), SOURCE_SUFFIXES)))
 
 
 def clip_ids(sources: list[Path]) -> list[str]:

@@ -129,12 +129,13 @@ def _number_or_text(value: str) -> float | str:
         return value
 
 
-def find_motion_files(inputs: list[Path]) -> list[Path]:
-    """Expand directories (recursively) into their motion files, sorted; keep files as given."""
+def find_motion_files(inputs: list[Path], suffixes: tuple[str, ...] = MOTION_SUFFIXES) -> list[Path]:
+    """Expand directories (recursively) into their files with these suffixes (default: BVH and
+    npz), sorted; keep files as given."""
     found: list[Path] = []
     for item in inputs:
         if item.is_dir():
-            found.extend(sorted(p for p in item.rglob("*") if p.suffix.lower() in MOTION_SUFFIXES and p.is_file()))
+            found.extend(sorted(p for p in item.rglob("*") if p.suffix.lower() in suffixes and p.is_file()))
         else:
             found.append(item)
     return found
