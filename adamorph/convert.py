@@ -9,7 +9,7 @@ from pathlib import Path
 
 from adamorph import __version__
 from adamorph.errors import InputError, describe_os_error
-from adamorph.io.atomic import exit_cleanly_on_sigterm
+from adamorph.io.atomic import init_pool_worker
 from adamorph.motion.clip import HumanClip
 from adamorph.motion.features import compute_features
 from adamorph.motion.load import LoadOptions, load_motion
@@ -148,7 +148,7 @@ def convert_files(
 
         _warm_up()
         workers = min(workers, len(tasks))
-        with mp.get_context("fork").Pool(workers, initializer=exit_cleanly_on_sigterm) as pool:
+        with mp.get_context("fork").Pool(workers, initializer=init_pool_worker) as pool:
             for results in pool.imap(_convert_task, tasks, chunksize=max(1, len(tasks) // (workers * 16))):
                 collect(results)
     else:

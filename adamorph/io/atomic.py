@@ -112,12 +112,16 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     _fsync_directory(target.parent)
 
 
-def exit_cleanly_on_sigterm() -> None:
-    """Make SIGTERM raise SystemExit (a ``multiprocessing.Pool`` initializer): a pool terminates
-    its workers with SIGTERM (after Ctrl-C in the parent, say), whose default action ends the
-    process at once, leaving the temp file of a half-written output behind; as an exception it
-    unwinds through ``atomic_output``, which removes it."""
+def init_pool_worker() -> None:
+    """``multiprocessing.Pool`` initializer for workers that write outputs.
+
+    Ctrl-C reaches the whole process group. Workers ignore SIGINT and leave the interrupt to the
+    parent (otherwise each prints its own KeyboardInterrupt traceback). The parent's pool then
+    terminates them with SIGTERM, whose default action ends a process at once and leaves the
+    temp file of a half-written output behind. Here SIGTERM raises SystemExit instead, which
+    unwinds through ``atomic_output`` and removes it."""
     import signal  # noqa: PLC0415
     import sys  # noqa: PLC0415
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, lambda _signum, _frame: sys.exit(128 + signal.SIGTERM))

@@ -115,7 +115,7 @@ def test_sigint_real_convert(tmp_path):
 
 def test_sigint_to_the_parent_of_convert_workers_leaves_no_temp_file(tmp_path, good_files):
     """Only the parent gets SIGINT; the pool then ends its workers with SIGTERM, which must still
-    unwind the worker's half-written output (adamorph.io.atomic.exit_cleanly_on_sigterm)."""
+    unwind the worker's half-written output (adamorph.io.atomic.init_pool_worker)."""
     source = tmp_path / "in"
     source.mkdir()
     for k in range(4):

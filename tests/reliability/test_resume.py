@@ -101,3 +101,32 @@ def test_kill_9_then_resume_gives_the_uninterrupted_result(clips, uninterrupted,
     assert f"{kept} kept from earlier runs" in resumed.stdout
     assert temp_files(out) == [] and temp_files(out / "clips") == []
     _assert_same(_contents(out), _contents(uninterrupted))
+
+
+def test_ctrl_c_to_a_parallel_build_is_quiet_and_resumable(clips, uninterrupted, tmp_path):
+    """Ctrl-C reaches the whole process group while a worker is mid-write: one clean exit, no
+    worker tracebacks, no temp file, and the next run finishes the job."""
+    out = tmp_path / "dataset"
+    marker = tmp_path / "marker"
+    args = [*_build_args(clips, out)[:-1], "2"]  # --workers 2
+    process = subprocess.Popen([sys.executable, str(DRIVER), str(marker), "3", *args],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not marker.exists() and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert marker.exists(), process.communicate(timeout=10)[1].decode()[-2000:]
+        os.killpg(process.pid, signal.SIGINT)
+        _, stderr = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    assert process.returncode != 0
+    assert "Traceback" not in stderr.decode() and "ForkPoolWorker" not in stderr.decode(), stderr.decode()
+    deadline = time.monotonic() + 10
+    while temp_files(out) and time.monotonic() < deadline:  # workers exit just after the parent
+        time.sleep(0.05)
+    assert temp_files(out) == []
+    resumed = run_cli(_build_args(clips, out))
+    assert resumed.exit_code == 0, resumed.stderr
+    _assert_same(_contents(out), _contents(uninterrupted))
