@@ -71,7 +71,9 @@ def _assert_same(a: dict, b: dict) -> None:
                 assert np.array_equal(arrays_a[key], arrays_b[key]), (name, key)
 
 
-def _kill_during(args: list[str], stall_at: int, marker: Path) -> None:
+def _signal_during(args: list[str], stall_at: int, marker: Path, signum: int) -> tuple[int, str]:
+    """Run the build until its ``stall_at``-th write stalls, send ``signum`` to the whole process
+    group (workers included, as a crash or a terminal's Ctrl-C would); (exit code, stderr)."""
     process = subprocess.Popen([sys.executable, str(DRIVER), str(marker), str(stall_at), *args],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     try:
@@ -79,19 +81,20 @@ def _kill_during(args: list[str], stall_at: int, marker: Path) -> None:
         while not marker.exists() and process.poll() is None and time.monotonic() < deadline:
             time.sleep(0.01)
         assert marker.exists(), process.communicate(timeout=10)[1].decode()[-2000:]
-        os.killpg(process.pid, signal.SIGKILL)  # the whole job, workers included, as a crash would
-        process.wait(timeout=30)
+        os.killpg(process.pid, signum)
+        _, stderr = process.communicate(timeout=60)
     finally:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
-    assert process.returncode == -signal.SIGKILL
+    return process.returncode, stderr.decode()
 
 
 # Atomic writes of a 3-clip build: 1 dataset.json, 2-4 the clip files, 5 index.json.
 @pytest.mark.parametrize("stall_at", [1, 3, 5], ids=["settings", "second-clip", "index"])
 def test_kill_9_then_resume_gives_the_uninterrupted_result(clips, uninterrupted, tmp_path, stall_at):
     out = tmp_path / "dataset"
-    _kill_during(_build_args(clips, out), stall_at, tmp_path / "marker")
+    code, _ = _signal_during(_build_args(clips, out), stall_at, tmp_path / "marker", signal.SIGKILL)
+    assert code == -signal.SIGKILL
     assert not (out / "index.json").exists()  # the job did not finish
     if stall_at == 3:
         assert len(list((out / "clips").glob("*.h5"))) == 1 and temp_files(out / "clips")
@@ -107,22 +110,10 @@ def test_ctrl_c_to_a_parallel_build_is_quiet_and_resumable(clips, uninterrupted,
     """Ctrl-C reaches the whole process group while a worker is mid-write: one clean exit, no
     worker tracebacks, no temp file, and the next run finishes the job."""
     out = tmp_path / "dataset"
-    marker = tmp_path / "marker"
     args = [*_build_args(clips, out)[:-1], "2"]  # --workers 2
-    process = subprocess.Popen([sys.executable, str(DRIVER), str(marker), "3", *args],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
-    try:
-        deadline = time.monotonic() + 120
-        while not marker.exists() and process.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert marker.exists(), process.communicate(timeout=10)[1].decode()[-2000:]
-        os.killpg(process.pid, signal.SIGINT)
-        _, stderr = process.communicate(timeout=60)
-    finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-    assert process.returncode != 0
-    assert "Traceback" not in stderr.decode() and "ForkPoolWorker" not in stderr.decode(), stderr.decode()
+    code, stderr = _signal_during(args, 3, tmp_path / "marker", signal.SIGINT)
+    assert code != 0
+    assert "Traceback" not in stderr and "ForkPoolWorker" not in stderr, stderr
     deadline = time.monotonic() + 10
     while temp_files(out) and time.monotonic() < deadline:  # workers exit just after the parent
         time.sleep(0.05)
