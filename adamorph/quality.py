@@ -87,6 +87,49 @@ def score_file(path: str | Path, human: HumanClip | None = None, robots: list[st
     return report
 
 
+@dataclass
+class DatasetQualityReport:
+    """Every clip of a dataset scored (``score_dataset``): clip id -> robot -> metric -> value."""
+
+    folder: Path
+    clips: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+    frames: int = 0
+
+    def per_robot(self, key: str) -> dict[str, np.ndarray]:
+        """One metric over the clips, per robot (NaNs, e.g. a still clip's PCC, dropped)."""
+        robots = list(dict.fromkeys(r for table in self.clips.values() for r in table))
+        values = {r: np.array([t[r][key] for t in self.clips.values() if r in t and key in t[r]], dtype=float)
+                  for r in robots}
+        return {r: v[np.isfinite(v)] for r, v in values.items()}
+
+    def medians(self) -> dict[str, dict[str, float]]:
+        """Robot -> metric -> median over the clips."""
+        robots = list(dict.fromkeys(r for table in self.clips.values() for r in table))
+        return {r: summary_row({c: t[r] for c, t in self.clips.items() if r in t}) for r in robots}
+
+    def to_json(self) -> dict:
+        return {"dataset": str(self.folder), "clips": self.clips, "frames": self.frames,
+                "median": self.medians()}
+
+
+def score_dataset(folder: str | Path, robots: list[str] | None = None, self_collision: bool = False,
+                  progress=None) -> DatasetQualityReport:
+    """Score every clip of a built dataset (``adamorph.model.dataset``) like ``score_file``;
+    ``progress(done, total)`` after each clip."""
+    from adamorph.model.dataset import read_index  # noqa: PLC0415
+
+    folder = Path(folder)
+    index = read_index(folder)
+    report = DatasetQualityReport(folder=folder)
+    for k, entry in enumerate(index["clips"]):
+        clip_report = score_file(folder / entry["file"], robots=robots, self_collision=self_collision)
+        report.clips[entry["id"]] = clip_report.metrics
+        report.frames += clip_report.clip.num_frames
+        if progress is not None:
+            progress(k + 1, len(index["clips"]))
+    return report
+
+
 def summary_row(metrics: dict[str, dict[str, float]]) -> dict[str, float]:
     """Median of every metric over robots (NaNs ignored)."""
     keys = {k for row in metrics.values() for k in row}
@@ -98,5 +141,5 @@ def summary_row(metrics: dict[str, dict[str, float]]) -> dict[str, float]:
     return out
 
 
-def reports_json(reports: list[QualityReport]) -> str:
+def reports_json(reports: list[QualityReport | DatasetQualityReport]) -> str:
     return json.dumps({"files": [r.to_json() for r in reports]}, indent=2, allow_nan=True)

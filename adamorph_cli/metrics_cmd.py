@@ -30,8 +30,10 @@ def metrics(files: tuple[Path, ...], robot_names: tuple[str, ...], human_path: P
             json_path: Path | None, plot_path: Path | None, self_collision: bool) -> None:
     """Score robot trajectories against the human motion they retarget.
 
-    FILES are outputs of `adamorph ik` (.mcap or .h5; later also `adamorph retarget`). Every
-    figure is recomputed from the trajectories: keypoint error against the scaled human targets,
+    FILES are outputs of `adamorph ik` (.mcap or .h5; later also `adamorph retarget`), or
+    dataset folders from `adamorph dataset build` (every clip scored; the table gives each
+    robot's medians over the clips, --plot box plots of both PCCs per robot). Every figure is
+    recomputed from the trajectories: keypoint error against the scaled human targets,
     the paper's root-speed and whole-body-activity PCCs, joint-limit violations, foot skating
     while planted, ground penetration, p95 jerk and self-collision frames. A median row
     summarises several robots. Bad files are reported and skipped; the exit code is 2 if any failed.
@@ -41,11 +43,12 @@ def metrics(files: tuple[Path, ...], robot_names: tuple[str, ...], human_path: P
       adamorph metrics out/walk_robots.mcap
       adamorph metrics out/walk.h5 --robots unitree_g1,booster_t1 --plot out/walk_metrics.png
       adamorph metrics out/*.h5 --json out/metrics.json --no-self-collision
+      adamorph metrics out/dataset --plot out/dataset_pcc.png --no-self-collision
     """
     from adamorph.io.atomic import atomic_output, refuse_overwriting_inputs  # noqa: PLC0415 - heavy imports after --help
     from adamorph.label import load_human  # noqa: PLC0415
     from adamorph.motion.load import LoadOptions  # noqa: PLC0415
-    from adamorph.quality import reports_json, score_file, summary_row  # noqa: PLC0415
+    from adamorph.quality import DatasetQualityReport, reports_json, score_dataset, score_file, summary_row  # noqa: PLC0415
 
     if plot_path is not None and len(files) != 1:
         raise InputError(f"{plot_path}: --plot draws one file's robots; give exactly one FILE (got {len(files)})")
@@ -70,10 +73,15 @@ def metrics(files: tuple[Path, ...], robot_names: tuple[str, ...], human_path: P
         task = bar.add_task("metrics", total=len(files), name="")
         for path in files:
             bar.update(task, name=path.name)
+            robots = None if wanted in ([], ["all"]) else wanted
             try:
-                if not path.is_file():
+                if path.is_dir():
+                    reports.append(score_dataset(path, robots, self_collision,
+                                                 progress=lambda done, total: bar.update(task, name=f"{path.name} {done}/{total}")))
+                elif not path.is_file():
                     raise InputError(f"{path}: no such file")
-                reports.append(score_file(path, human, None if wanted in ([], ["all"]) else wanted, self_collision))
+                else:
+                    reports.append(score_file(path, human, robots, self_collision))
             except InputError as exc:
                 if len(files) == 1:
                     raise
@@ -81,6 +89,10 @@ def metrics(files: tuple[Path, ...], robot_names: tuple[str, ...], human_path: P
             bar.update(task, advance=1)
     out = result_console()
     for report in reports:
+        if isinstance(report, DatasetQualityReport):
+            print_metrics(out, report.medians(), f"{report.folder}: median over {len(report.clips)} clips "
+                                                 f"({report.frames:,} frames)")
+            continue
         clip = report.clip
         summary = summary_row(report.metrics) if len(report.metrics) > 1 else None
         print_metrics(out, report.metrics, f"{report.source}: {clip.name}, {clip.num_frames} frames at "
@@ -90,9 +102,12 @@ def metrics(files: tuple[Path, ...], robot_names: tuple[str, ...], human_path: P
             stream.write(reports_json(reports).encode())
         click.echo(f"wrote {json_path}")
     if plot_path is not None and reports:
-        from adamorph.viz.plots import consistency_figure  # noqa: PLC0415
+        from adamorph.viz.plots import consistency_figure, dataset_consistency_figure  # noqa: PLC0415
 
-        consistency_figure(reports[0], plot_path)
+        if isinstance(reports[0], DatasetQualityReport):
+            dataset_consistency_figure(reports[0], plot_path)
+        else:
+            consistency_figure(reports[0], plot_path)
         click.echo(f"wrote {plot_path}")
     if failed:
         for reason in failed:

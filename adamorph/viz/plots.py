@@ -1,9 +1,10 @@
 """Static figures (matplotlib, written atomically): what `adamorph metrics --plot` draws.
 
-One figure per clip: the paper's two consistency signals over time (root speed, whole-body
-activity; human in black, each robot in colour, every curve standardised so that shape, which
-is what the PCC measures, can be compared across robots of different sizes), and a bar chart of
-both PCCs per robot against the targets of the robots issue.
+For one clip: the paper's two consistency signals over time (root speed, whole-body activity;
+human in black, each robot in colour, every curve standardised so that shape, which is what the
+PCC measures, can be compared across robots of different sizes), and a bar chart of both PCCs
+per robot against the targets of the robots issue. For a dataset: both PCCs per robot as box
+plots over its clips (the paper's consistency figure).
 """
 
 from __future__ import annotations
@@ -23,13 +24,48 @@ def _standardised(signal: np.ndarray) -> np.ndarray:
     return (signal - signal.mean()) / spread if spread > 1e-12 else signal * 0.0
 
 
-def consistency_figure(report, path: str | Path) -> Path:
-    """Write the consistency figure of a ``quality.QualityReport`` to ``path`` (.png/.pdf/.svg)."""
+def _pyplot():
     import matplotlib  # noqa: PLC0415 - only this command needs it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # noqa: PLC0415
 
+    return plt
+
+
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    with atomic_path(path) as temp:
+        fig.savefig(temp, dpi=110, format=path.suffix.lstrip(".").lower() or "png")
+    _pyplot().close(fig)
+    return path
+
+
+def dataset_consistency_figure(report, path: str | Path) -> Path:
+    """Box plots of root-speed and activity PCC per robot over the clips of a
+    ``quality.DatasetQualityReport``, with the targets as dashed lines."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(13, 0.45 * max(len(report.medians()), 4) + 1.8), sharey=True,
+                             layout="constrained")
+    for ax, key, title, target in ((axes[0], "root_speed_pcc", "root-speed PCC", ROOT_PCC_TARGET),
+                                   (axes[1], "activity_pcc", "whole-body activity PCC", ACTIVITY_PCC_TARGET)):
+        values = report.per_robot(key)
+        names = list(values)
+        ax.boxplot([values[n] for n in names], orientation="horizontal", widths=0.6, showfliers=True,
+                   flierprops={"markersize": 3, "alpha": 0.5})
+        ax.set_yticks(np.arange(1, len(names) + 1), names, fontsize=8)
+        ax.axvline(target, color="tab:red", ls="--", lw=1, label=f"target {target:g}")
+        ax.set_title(f"{title} over {len(report.clips)} clips")
+        ax.grid(axis="x", alpha=0.3)
+        ax.legend(fontsize=8, loc="lower left")
+    axes[0].invert_yaxis()
+    fig.suptitle(f"{report.folder}: {report.frames:,} frames")
+    return _save(fig, path)
+
+
+def consistency_figure(report, path: str | Path) -> Path:
+    """Write the consistency figure of a ``quality.QualityReport`` to ``path`` (.png/.pdf/.svg)."""
+    plt = _pyplot()
     from adamorph.metrics import consistency_signals, envelope  # noqa: PLC0415
     from adamorph.robots.registry import get_robot  # noqa: PLC0415
 
@@ -74,9 +110,4 @@ def consistency_figure(report, path: str | Path) -> Path:
     bars.set_title("PCC per robot (dashed: targets)")
     bars.legend(fontsize=8, loc="lower left")
     fig.suptitle(f"{clip.name or report.source.stem}: {clip.num_frames} frames at {fps:g} fps")
-
-    path = Path(path)
-    with atomic_path(path) as temp:
-        fig.savefig(temp, dpi=110, format=path.suffix.lstrip(".").lower() or "png")
-    plt.close(fig)
-    return path
+    return _save(fig, path)
