@@ -40,7 +40,7 @@ def build(inputs: tuple[Path, ...], output: Path, robot_names: tuple[str, ...], 
     \b
     Examples:
       adamorph dataset build examples/data -o out/dataset --robots unitree_g1,booster_t1
-      adamorph dataset build ~/bandai/data -o ~/datasets/bandai --robots all     # ~25 min on 2 cores
+      adamorph dataset build ~/bandai/data -o ~/datasets/bandai --robots all     # 408k frames: ~18 min on 2 cores
     """
     from adamorph.model.dataset import build_dataset, find_sources  # noqa: PLC0415 - heavy imports after --help
     from adamorph.motion.load import MAX_OUTPUT_FPS, LoadOptions  # noqa: PLC0415
