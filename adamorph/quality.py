@@ -95,17 +95,19 @@ class DatasetQualityReport:
     clips: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     frames: int = 0
 
+    @property
+    def robots(self) -> list[str]:
+        return list(dict.fromkeys(r for table in self.clips.values() for r in table))
+
     def per_robot(self, key: str) -> dict[str, np.ndarray]:
         """One metric over the clips, per robot (NaNs, e.g. a still clip's PCC, dropped)."""
-        robots = list(dict.fromkeys(r for table in self.clips.values() for r in table))
         values = {r: np.array([t[r][key] for t in self.clips.values() if r in t and key in t[r]], dtype=float)
-                  for r in robots}
+                  for r in self.robots}
         return {r: v[np.isfinite(v)] for r, v in values.items()}
 
     def medians(self) -> dict[str, dict[str, float]]:
         """Robot -> metric -> median over the clips."""
-        robots = list(dict.fromkeys(r for table in self.clips.values() for r in table))
-        return {r: summary_row({c: t[r] for c, t in self.clips.items() if r in t}) for r in robots}
+        return {r: summary_row({c: t[r] for c, t in self.clips.items() if r in t}) for r in self.robots}
 
     def to_json(self) -> dict:
         return {"dataset": str(self.folder), "clips": self.clips, "frames": self.frames,

@@ -94,9 +94,9 @@ class TrainingSet:
                         parts[robot]["pos"].append(pos.astype(np.float32))
                         parts[robot]["rot"].append(rot.astype(np.float32))
                         joint_names.setdefault(robot, tuple(str(n) for n in group.attrs["joint_names"]))
+            except DatasetError:
+                raise
             except (OSError, KeyError, ValueError) as exc:
-                if isinstance(exc, DatasetError):
-                    raise
                 raise DatasetError(f"{path}: unreadable dataset clip ({exc}); run `adamorph dataset build` "
                                    f"again to relabel it") from None
             ids.append(entry["id"])

@@ -45,7 +45,7 @@ def dataset_consistency_figure(report, path: str | Path) -> Path:
     """Box plots of root-speed and activity PCC per robot over the clips of a
     ``quality.DatasetQualityReport``, with the targets as dashed lines."""
     plt = _pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(13, 0.45 * max(len(report.medians()), 4) + 1.8), sharey=True,
+    fig, axes = plt.subplots(1, 2, figsize=(13, 0.45 * max(len(report.robots), 4) + 1.8), sharey=True,
                              layout="constrained")
     for ax, key, title, target in ((axes[0], "root_speed_pcc", "root-speed PCC", ROOT_PCC_TARGET),
                                    (axes[1], "activity_pcc", "whole-body activity PCC", ACTIVITY_PCC_TARGET)):
