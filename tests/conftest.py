@@ -12,6 +12,7 @@ WALK_NORMAL = DATA / "bandai_walk_normal.bvh"
 RUN = DATA / "bandai_run_normal.bvh"
 WAVE = DATA / "bandai_wave_right_hand.bvh"
 BYE = DATA / "bandai_bye_normal.bvh"
+RAISE_HANDS = DATA / "bandai_raise_both_hands_elderly.bvh"  # overhead arms, 4.9 s
 
 
 @pytest.fixture(scope="session")

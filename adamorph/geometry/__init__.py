@@ -37,6 +37,7 @@ __all__ = [
     "geodesic_angle",
     "slerp_resample",
     "rotation_between",
+    "swing",
     "canonical_quat_wxyz",
     "wahba",
 ]
@@ -237,6 +238,15 @@ def rotation_between(src_dirs: np.ndarray, dst_dirs: np.ndarray) -> np.ndarray:
     axis = np.where(sin > 1e-9, axis, fallback)
     axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
     return axis_angle_to_matrix(axis * angle)
+
+
+def swing(mats: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """The swing part of rotations ``mats`` (..., 3, 3) about a unit ``axis`` (3,) of their frame:
+    ``mats = swing @ twist``, with the twist a rotation about ``axis`` and the swing the
+    smallest rotation taking ``axis`` to ``mats @ axis``."""
+    mats = np.asarray(mats, dtype=np.float64)
+    axis = np.broadcast_to(np.asarray(axis, dtype=np.float64), mats.shape[:-1])
+    return rotation_between(axis, np.einsum("...ij,...j->...i", mats, axis))
 
 
 def wahba(src_dirs: np.ndarray, dst_dirs: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:

@@ -21,7 +21,7 @@ class Robot:
     spec: RobotSpec
     model: mujoco.MjModel  # static; make your own MjData
     tree: KinematicTree
-    joint_ranges: np.ndarray  # (N, 2); unlimited joints get (-inf, inf)
+    joint_ranges: np.ndarray  # (N, 2): the model's, narrowed by the file's joint_limits; unlimited: (-inf, inf)
     height: float  # metres, zero pose: top of the model minus the lowest foot contact point
     mass: float  # kg, all bodies
     map_body_ids: np.ndarray = field(repr=False)  # (M,) body ids for spec.body_map order
@@ -145,6 +145,18 @@ def build_robot(spec: RobotSpec) -> Robot:
     dof_joint_ids = [model.joint(n).id for n in tree.joint_names]
     limited = model.jnt_limited[dof_joint_ids].astype(bool)
     ranges = np.where(limited[:, None], model.jnt_range[dof_joint_ids], [-np.inf, np.inf])
+    for joint, (lo, hi) in spec.joint_limits.items():
+        # Narrowing only: the file keeps a retarget human-like (one bending direction for an
+        # elbow the hardware can bend both ways) or gives limits to a model without any; it
+        # never allows what the robot cannot do.
+        if joint not in tree.joint_names:
+            raise spec.error(f"joint_limits: joint '{joint}' is not a hinge/slide joint of the model")
+        k = tree.joint_names.index(joint)
+        model_lo, model_hi = ranges[k]
+        if lo < model_lo - 1e-9 or hi > model_hi + 1e-9:
+            raise spec.error(f"joint_limits: {joint} = [{lo}, {hi}] is wider than the model's range "
+                             f"[{model_lo:.4g}, {model_hi:.4g}] (it may only narrow it)")
+        ranges[k] = (lo, hi)
     for joint, value in spec.default_dof.items():
         lo, hi = ranges[tree.joint_names.index(joint)]
         if not lo <= value <= hi:

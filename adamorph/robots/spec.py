@@ -70,6 +70,7 @@ class RobotSpec:
     body_map: tuple[BodyTarget, ...]
     feet: tuple[FootSpec, ...]
     default_dof: dict[str, float] = field(default_factory=dict)
+    joint_limits: dict[str, tuple[float, float]] = field(default_factory=dict)  # rad (m): narrows the model's ranges
 
     def error(self, problem: str) -> RobotSpecError:
         return RobotSpecError(f"{self.source}: {problem}")
@@ -170,6 +171,15 @@ def parse_robot_file(path: Path) -> RobotSpec:
     if sorted(f.side for f in feet) != ["left", "right"]:
         raise fail("need exactly one left and one right [[feet]] entry")
     default_dof = {str(k): float(v) for k, v in data.get("default_dof", {}).items()}
+    joint_limits = {}
+    limits_t = data.get("joint_limits", {})
+    if not isinstance(limits_t, dict):
+        raise fail("'joint_limits' must be a table (joint name = [lower, upper])")
+    for joint, value in limits_t.items():
+        lo, hi = _vector(value, 2, f"joint_limits.{joint}", fail)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise fail(f"joint_limits.{joint} = [{lo}, {hi}]: need two finite numbers, lower < upper")
+        joint_limits[str(joint)] = (lo, hi)
     return RobotSpec(
         name=name,
         source=path,
@@ -182,4 +192,5 @@ def parse_robot_file(path: Path) -> RobotSpec:
         body_map=tuple(targets),
         feet=tuple(sorted(feet, key=lambda f: f.side)),
         default_dof=default_dof,
+        joint_limits=joint_limits,
     )

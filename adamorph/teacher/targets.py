@@ -4,6 +4,14 @@ Scaling goes down the SMPL tree: every bone (parent -> joint) is multiplied by i
 factor (legs, torso, arms), and the pelvis trajectory by the leg factor, so strides shrink with
 the legs and a planted human foot stays planted after scaling. Each factor is the robot file's
 segment ratio (robot / SMPL-neutral) times neutral stature / subject stature (from betas).
+
+Orientation targets are the joints' global rotations, except at the elbows: SMPL's elbow
+rotation carries the forearm's twist (pronation), while every robot here twists the forearm in
+a wrist joint *after* its elbow link (or not at all). Tracking the full elbow rotation made the
+teacher fake that twist with shoulder yaw, and on robots whose elbow bends both ways (GR1T2)
+jump to the mirrored arm (shoulder yaw +-170 deg, elbow bent the other way) once the twist passed
+90 deg. The elbow target is the parent's rotation times the swing of the elbow's local rotation;
+the twist still reaches the robot through the wrist target, which keeps the full rotation.
 """
 
 from __future__ import annotations
@@ -22,6 +30,7 @@ SEGMENT_OF_JOINT = {
     **{j: "legs" for j in SMPL_BODY_JOINTS if any(k in j for k in ("hip", "knee", "ankle", "foot"))},
     **{j: "arms" for j in SMPL_BODY_JOINTS if any(k in j for k in ("shoulder", "elbow", "wrist"))},
 }
+TWIST_FREE_JOINTS = ("left_elbow", "right_elbow")  # orientation target without the twist about the bone
 NEUTRAL_STATURE_M = 1.721  # embedded SMPL-X neutral body at beta = 0 (skeleton.load_embedded_body_model)
 
 
@@ -57,6 +66,22 @@ def robot_ankle_height(robot: Robot) -> float:
     return float(-robot.foot_points[..., 2].min())
 
 
+def orientation_targets(clip: HumanClip, global_rot: np.ndarray) -> np.ndarray:
+    """(T, 22, 3, 3) the rotations the mapped robot bodies follow: the global joint rotations,
+    with the twist about the forearm removed at ``TWIST_FREE_JOINTS`` (see the module docstring)."""
+    targets = global_rot.copy()
+    for name in TWIST_FREE_JOINTS:
+        joint = JOINT_INDEX[name]
+        child = SMPL_BODY_PARENTS.index(joint)  # the wrist: the elbow's only child
+        bone = clip.rest_offsets[child]
+        norm = np.linalg.norm(bone)
+        if norm < 1e-9:
+            continue  # no bone direction to twist about
+        swing = geo.swing(clip.local_rotations[:, joint - 1], bone / norm)
+        targets[:, joint] = global_rot[:, SMPL_BODY_PARENTS[joint]] @ swing
+    return targets
+
+
 def build_targets(clip: HumanClip, robot: Robot) -> TeacherTargets:
     global_rot, global_pos = clip.global_joints()
     scales = segment_scales(clip, robot)
@@ -70,7 +95,7 @@ def build_targets(clip: HumanClip, robot: Robot) -> TeacherTargets:
     offsets = geo.quat_wxyz_to_matrix(robot.rest_offsets_wxyz)  # (M, 3, 3)
     return TeacherTargets(
         positions=scaled[:, smpl_ids],
-        rotations=global_rot[:, smpl_ids] @ offsets,
+        rotations=orientation_targets(clip, global_rot)[:, smpl_ids] @ offsets,
         contacts=contacts,
         human_positions=scaled,
         segment_scale=scales,

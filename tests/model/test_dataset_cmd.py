@@ -27,18 +27,18 @@ def test_build_info_and_resume(tmp_path: Path) -> None:
     assert code == 0 and "0 clips labelled now, 2 kept" in stdout
     code, stdout, _ = _cli("dataset", "info", out)
     assert code == 0 and "robotis_op3" in stdout and "matches this installation" in stdout
-    assert sorted(p.name for p in (out / "clips").iterdir()) == ["bandai_bye_normal.h5", "bandai_run_normal.h5"]
+    assert sorted(p.name for p in (out / "clips").iterdir()) == ["bandai_bye_normal.h5", "bandai_raise_both_hands_elderly.h5"]
     # `metrics` on the folder: every clip rescored, per-robot medians, box plots.
     code, stdout, stderr = _cli("metrics", out, "--no-self-collision", "--json", tmp_path / "m.json",
                                 "--plot", tmp_path / "box.png")
     assert code == 0, stderr
     assert "median over 2 clips" in stdout and "robotis_op3" in stdout
     saved = json.loads((tmp_path / "m.json").read_text())["files"][0]
-    assert set(saved["clips"]) == {"bandai_bye_normal", "bandai_run_normal"}
+    assert set(saved["clips"]) == {"bandai_bye_normal", "bandai_raise_both_hands_elderly"}
     from adamorph.quality import score_file
 
-    direct = score_file(out / "clips" / "bandai_run_normal.h5", self_collision=False).metrics["robotis_op3"]
-    assert saved["clips"]["bandai_run_normal"]["robotis_op3"]["keypoint_error_mm"] == direct["keypoint_error_mm"]
+    direct = score_file(out / "clips" / "bandai_raise_both_hands_elderly.h5", self_collision=False).metrics["robotis_op3"]
+    assert saved["clips"]["bandai_raise_both_hands_elderly"]["robotis_op3"]["keypoint_error_mm"] == direct["keypoint_error_mm"]
     assert (tmp_path / "box.png").read_bytes()[:4] == b"\x89PNG"
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import pytest
 
 from adamorph.robots.registry import default_robots_dir, get_robot, load_robot_file
@@ -29,6 +30,11 @@ def _write(tmp_path, text: str, name: str = "unitree_h1"):
         (lambda t: t.replace("legs = ", "legs = -"), "scale.legs"),
         (lambda t: t.replace("[[feet]]", "[[feeet]]"), "feet"),
         (lambda t: t.replace("rest_offset_wxyz = [", "rest_offset_wxyz = [3, "), "rest_offset_wxyz"),
+        (lambda t: t + "\n[joint_limits]\nleft_kneee = [0.0, 1.0]\n", "joint_limits: joint 'left_kneee'"),
+        (lambda t: t + "\n[joint_limits]\nleft_knee = [1.0, 0.5]\n", "lower < upper"),
+        (lambda t: t + "\n[joint_limits]\nleft_knee = [0.0]\n", "joint_limits.left_knee' must be a list of 2 numbers"),
+        (lambda t: t + "\n[joint_limits]\nleft_knee = [-1.0, 1.0]\n", "wider than the model's range"),
+        (lambda t: 'joint_limits = "none"\n' + t, "'joint_limits' must be a table"),
     ],
 )
 def test_bad_file_gives_clear_error(tmp_path, edit, message):
@@ -49,3 +55,13 @@ def test_name_must_match_file(tmp_path):
 def test_unknown_robot_lists_registered():
     with pytest.raises(RobotSpecError, match="unitree_g1"):
         get_robot("no_such_robot")
+
+
+def test_joint_limits_narrow_the_model_range(tmp_path):
+    path = _write(tmp_path, GOOD + "\n[joint_limits]\nleft_knee = [0.0, 1.5]\n")
+    robot = load_robot_file(path)
+    model = get_robot("unitree_h1")
+    k = robot.joint_names.index("left_knee")
+    np.testing.assert_array_equal(robot.joint_ranges[k], [0.0, 1.5])
+    others = np.arange(robot.dof) != k
+    np.testing.assert_array_equal(robot.joint_ranges[others], model.joint_ranges[others])

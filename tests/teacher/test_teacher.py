@@ -12,7 +12,7 @@ from adamorph.teacher import TeacherSolver, build_targets, retarget_with_teacher
 from adamorph.robots.kinematics import jacobians
 from adamorph.teacher import kernel
 from adamorph.teacher.solver import HESSIAN, SELF_COLLISION_WEIGHT, TeacherConfig, _Banded
-from tests.conftest import RUN, WALK_NORMAL
+from tests.conftest import RAISE_HANDS, RUN, WALK_NORMAL
 
 
 @pytest.mark.parametrize("frames", [1, 2, 3, 6])
@@ -159,3 +159,48 @@ def test_self_collision_term_cuts_collision_frames(walk):
     assert after["self_collision_frames"] < before["self_collision_frames"] / 4
     assert after["limit_violations"] == 0
     assert after["keypoint_error_mm"] < before["keypoint_error_mm"] * 1.2
+
+
+def test_elbow_orientation_target_drops_the_forearm_twist(walk):
+    """The elbow target keeps the swing of the elbow's local rotation and drops its twist about
+    the forearm; the wrist target (and every other joint) keeps the full rotation."""
+    from dataclasses import replace
+
+    from adamorph.motion.skeleton import JOINT_INDEX, SMPL_BODY_PARENTS
+    from adamorph.teacher.targets import orientation_targets
+
+    elbow, wrist = JOINT_INDEX["left_elbow"], JOINT_INDEX["left_wrist"]
+    forearm = walk.rest_offsets[wrist] / np.linalg.norm(walk.rest_offsets[wrist])
+    bend = geo.axis_angle_to_matrix(np.cross(forearm, [0.0, 0.0, 1.0]) * 1.2)  # flex, 69 deg
+    locals_ = walk.local_rotations.copy()
+    twisted = locals_.copy()
+    twisted[:, elbow - 1] = bend @ geo.axis_angle_to_matrix(forearm * np.radians(110.0))
+    locals_[:, elbow - 1] = bend
+    plain = replace(walk, local_rotations=locals_)
+    pronated = replace(walk, local_rotations=twisted)
+    full_plain, _ = plain.global_joints()
+    full_pronated, _ = pronated.global_joints()
+    target = orientation_targets(pronated, full_pronated)
+    np.testing.assert_allclose(target[:, elbow], full_plain[:, elbow], atol=1e-9)
+    np.testing.assert_allclose(target[:, elbow], full_pronated[:, SMPL_BODY_PARENTS[elbow]] @ bend, atol=1e-9)
+    others = [j for j in range(NUM_BODY_JOINTS) if j not in (elbow, JOINT_INDEX["right_elbow"])]
+    np.testing.assert_allclose(target[:, others], full_pronated[:, others], atol=1e-12)
+    assert np.degrees(geo.geodesic_angle(full_pronated[:, wrist], full_plain[:, wrist])).min() > 100
+
+
+def test_overhead_arms_stay_on_one_branch():
+    """Raising both hands (elderly style): GR1T2's elbows can bend both ways and TALOS/GR2 twist
+    the forearm in the wrist. The teacher once flipped GR1T2's left arm to the mirrored
+    configuration mid-clip (18 rad/s joint jumps, activity PCC -0.54), and GR2 scored 0.85 with
+    the forearm twist in its elbow target; now no joint may move faster than 4 rad/s on this slow
+    clip (measured 1.9-2.3) and activity PCC is above 0.88 (0.91-0.97)."""
+    clip = load_motion(RAISE_HANDS)
+    for name in ("fourier_gr1t2", "fourier_gr2", "unitree_g1"):
+        robot = get_robot(name)
+        targets = build_targets(clip, robot)
+        traj = TeacherSolver(robot).solve(targets)
+        speed = np.abs(np.diff(traj.dof_pos, axis=0)).max() * clip.fps
+        metrics = evaluate(clip, robot, traj, targets.contacts, check_self_collision=False)
+        assert speed < 4.0, (name, speed)
+        assert metrics["activity_pcc"] > 0.88, (name, metrics["activity_pcc"])
+        assert metrics["root_speed_pcc"] > 0.9, (name, metrics["root_speed_pcc"])
