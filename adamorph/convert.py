@@ -9,7 +9,7 @@ from pathlib import Path
 
 from adamorph import __version__
 from adamorph.errors import InputError, describe_os_error
-from adamorph.io.atomic import init_pool_worker
+from adamorph.io.atomic import WorkerPool
 from adamorph.motion.clip import HumanClip
 from adamorph.motion.features import compute_features
 from adamorph.motion.load import LoadOptions, load_motion
@@ -144,11 +144,9 @@ def convert_files(
             groups.setdefault(output, []).append((index, source, output))
     tasks = [(group, options) for group in groups.values()]
     if workers > 1 and len(tasks) > 1:
-        import multiprocessing as mp  # noqa: PLC0415
-
         _warm_up()
         workers = min(workers, len(tasks))
-        with mp.get_context("fork").Pool(workers, initializer=init_pool_worker) as pool:
+        with WorkerPool(workers) as pool:
             for results in pool.imap(_convert_task, tasks, chunksize=max(1, len(tasks) // (workers * 16))):
                 collect(results)
     else:

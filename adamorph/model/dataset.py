@@ -24,7 +24,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import multiprocessing as mp
 import os
 import re
 import time
@@ -36,7 +35,7 @@ import h5py
 
 from adamorph import __version__
 from adamorph.errors import InputError, describe_os_error
-from adamorph.io.atomic import atomic_output, init_pool_worker
+from adamorph.io.atomic import WorkerPool, atomic_output
 from adamorph.motion.load import LoadOptions, find_motion_files
 
 FORMAT = "adamorph-dataset"
@@ -299,7 +298,7 @@ def build_dataset(sources: Iterable[Path], folder: Path, robots: list[str], opti
         for task in tasks:
             record(_label(task))
     else:
-        with mp.get_context("fork").Pool(workers, initializer=init_pool_worker) as pool:
+        with WorkerPool(workers) as pool:
             for result in pool.imap_unordered(_label, tasks):
                 record(result)
     report.seconds = time.perf_counter() - start

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from adamorph.io.atomic import init_pool_worker
+from adamorph.io.atomic import WorkerPool
 from adamorph.motion.clip import HumanClip
 from adamorph.robots.registry import get_robot, load_registry
 from adamorph.robots.spec import RobotSpecError
@@ -70,7 +69,7 @@ def run_teacher(clip: HumanClip, robot_names: list[str], config: TeacherConfig =
             if progress:
                 progress(task[1])
         return results
-    with mp.get_context("fork").Pool(workers, initializer=init_pool_worker) as pool:
+    with WorkerPool(workers) as pool:
         for result in pool.imap_unordered(_solve_one, tasks):
             results[result.trajectory.robot] = result
             if progress:

@@ -115,7 +115,7 @@ def test_sigint_real_convert(tmp_path):
 
 def test_sigint_to_the_parent_of_convert_workers_leaves_no_temp_file(tmp_path, good_files):
     """Only the parent gets SIGINT; the pool then ends its workers with SIGTERM, which must still
-    unwind the worker's half-written output (adamorph.io.atomic.init_pool_worker)."""
+    unwind the worker's half-written output (adamorph.io.atomic.WorkerPool)."""
     source = tmp_path / "in"
     source.mkdir()
     for k in range(4):
@@ -128,3 +128,73 @@ def test_sigint_to_the_parent_of_convert_workers_leaves_no_temp_file(tmp_path, g
     while temp_files(out) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert temp_files(out) == []
+
+
+# Each pool task blocks SIGTERM in the worker's main thread and leaves an unblocked thread
+# behind, so a SIGTERM can only land on that thread (as it sometimes did on OpenBLAS's threads).
+# With both tasks done, one idle worker reads the task pipe holding the queue's lock and the
+# other waits for that lock: the one Pool.terminate must end with SIGTERM. In a subprocess,
+# since the bug was a hang.
+_SIDE_THREAD_SCENARIO = """
+import os, signal, threading, time
+from pathlib import Path
+from adamorph.io.atomic import WorkerPool
+
+def task(k):
+    threading.Thread(target=time.sleep, args=(60,), daemon=True).start()
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    time.sleep(0.3)
+    return os.getpid()
+
+def state(pid):
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:
+        return "gone"
+    return next(l.split()[1] for l in status.splitlines() if l.startswith("State:"))
+
+with WorkerPool(2) as pool:
+    pids = set(pool.imap_unordered(task, range(2)))
+    assert len(pids) == 2, pids
+    time.sleep(0.5)
+    waiting = [p for p in pids if "futex" in Path(f"/proc/{p}/wchan").read_text()]
+    assert len(waiting) == 1, [Path(f"/proc/{p}/wchan").read_text() for p in pids]
+    os.kill(waiting[0], signal.SIGTERM)
+    deadline = time.monotonic() + 5
+    while state(waiting[0]) not in ("Z", "gone") and time.monotonic() < deadline:
+        time.sleep(0.05)
+    survived = state(waiting[0]) not in ("Z", "gone")
+    if survived:
+        os.kill(waiting[0], signal.SIGKILL)  # let the pool close
+print("survived" if survived else "ended")
+"""
+
+
+def test_idle_worker_ends_when_sigterm_lands_on_a_side_thread():
+    """A Python SIGTERM handler runs in the main thread only: when the kernel handed the signal
+    to another thread, an idle worker blocked on the task queue's lock never woke and
+    `Pool.terminate` waited forever (1 run in ~15 of a 12-robot `ik`). Between tasks a worker
+    keeps SIGTERM's default action, which ends the process whichever thread receives it."""
+    done = subprocess.run([sys.executable, "-c", _SIDE_THREAD_SCENARIO], capture_output=True, text=True,
+                          timeout=60, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "ended", done.stdout
+
+
+def _raises_on_sigterm(_: int) -> str:
+    import os
+
+    try:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)
+    except SystemExit:
+        return "unwound"
+    return "not interrupted"
+
+
+def test_sigterm_during_a_task_unwinds_it():
+    """...while a task runs, SIGTERM still raises SystemExit, which removes a half-written output."""
+    from adamorph.io.atomic import WorkerPool
+
+    with WorkerPool(1) as pool:
+        assert list(pool.imap_unordered(_raises_on_sigterm, [0])) == ["unwound"]
