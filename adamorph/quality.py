@@ -118,9 +118,12 @@ def score_dataset(folder: str | Path, robots: list[str] | None = None, self_coll
                   progress=None) -> DatasetQualityReport:
     """Score every clip of a built dataset (``adamorph.model.dataset``) like ``score_file``;
     ``progress(done, total)`` after each clip."""
-    from adamorph.model.dataset import read_index  # noqa: PLC0415
+    from adamorph.model.dataset import check_registry, read_index  # noqa: PLC0415
 
     folder = Path(folder)
+    # Rescoring reads the robot files (tracked points, ranges): with other files than the labels
+    # were made with, the figures would silently mix the two.
+    check_registry(folder)
     index = read_index(folder)
     report = DatasetQualityReport(folder=folder)
     for k, entry in enumerate(index["clips"]):

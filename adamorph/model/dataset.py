@@ -343,5 +343,5 @@ def check_registry(folder: Path) -> dict:
     if stored.get("registry_hash") != registry_hash():
         raise DatasetError(f"{Path(folder) / SETTINGS_FILE}: labelled with another robot registry "
                            f"(hash {str(stored.get('registry_hash'))[:12]}, now {registry_hash()[:12]}); "
-                           f"rebuild the dataset")
+                           f"rebuild the dataset, or set ADAMORPH_ROBOTS_DIR to the robot files it was built with")
     return stored

@@ -17,7 +17,7 @@ def _cli(*args) -> tuple[int, str, str]:
     return result.exit_code, result.stdout, result.stderr
 
 
-def test_build_info_and_resume(tmp_path: Path) -> None:
+def test_build_info_and_resume(tmp_path: Path, monkeypatch) -> None:
     out = tmp_path / "dataset"
     args = ("dataset", "build", DATA, "-o", out, "--robots", "robotis_op3", "--limit", "2", "--workers", "1")
     code, stdout, stderr = _cli(*args)
@@ -40,6 +40,20 @@ def test_build_info_and_resume(tmp_path: Path) -> None:
     direct = score_file(out / "clips" / "bandai_raise_both_hands_elderly.h5", self_collision=False).metrics["robotis_op3"]
     assert saved["clips"]["bandai_raise_both_hands_elderly"]["robotis_op3"]["keypoint_error_mm"] == direct["keypoint_error_mm"]
     assert (tmp_path / "box.png").read_bytes()[:4] == b"\x89PNG"
+    # Robot files edited since the labelling: rescoring would mix old trajectories with new
+    # tracked points, so it is refused.
+    import shutil
+
+    from adamorph.robots.registry import default_robots_dir
+
+    edited = tmp_path / "robots"
+    shutil.copytree(default_robots_dir(), edited)
+    with open(edited / "robotis_op3.toml", "a") as stream:
+        stream.write("# edited\n")
+    monkeypatch.setenv("ADAMORPH_ROBOTS_DIR", str(edited))
+    code, _, stderr = _cli("metrics", out, "--no-self-collision")
+    assert code == 2 and "labelled with another robot registry" in stderr, stderr
+    assert len(stderr.strip().splitlines()) == 1
 
 
 def test_bad_arguments_are_one_line_errors(tmp_path: Path) -> None:
