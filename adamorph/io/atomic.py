@@ -154,7 +154,8 @@ class _CleanExitTask:
 
 class WorkerPool(multiprocessing.pool.Pool):
     """A fork pool for jobs whose workers write outputs: ``init_pool_worker`` in every worker,
-    and every task run as a ``_CleanExitTask``. Use it as ``with WorkerPool(n) as pool:``."""
+    and every task given to ``imap`` / ``imap_unordered`` (the two our jobs use) run as a
+    ``_CleanExitTask``. Use it as ``with WorkerPool(n) as pool:``."""
 
     def __init__(self, workers: int) -> None:
         super().__init__(workers, initializer=init_pool_worker, context=multiprocessing.get_context("fork"))
