@@ -50,14 +50,18 @@ def human_activity(local_rotations: np.ndarray, fps: float, joints: list[int] | 
 
 
 def driving_joints(robot: Robot, missing: list[str]) -> list[int]:
-    """SMPL joints whose rotations move the robot's mapped bodies: each mapped joint and its
-    parent (a mapped knee body moves with the hip rotation), minus the pelvis and joints the
-    source lacks. Human activity is averaged over these, so both sides of the activity PCC
-    measure the same body parts (a robot without arms is not compared with arm motion)."""
+    """SMPL joints whose rotations move the robot's mapped bodies: the parent of each mapped
+    joint (a mapped knee body moves with the hip rotation) and the joint itself when the robot
+    follows its orientation (orientation weight > 0), minus the pelvis and joints the source
+    lacks. Human activity is averaged over these, so both sides of the activity PCC measure the
+    same body parts: a robot without arms is not compared with arm motion, and one whose forearm
+    only carries a wrist *point* (H1, OP3: no hand links) is not compared with hand flapping."""
     chosen = set()
-    for name in robot.mapped_smpl_joints:
+    for name, orientation_weight in zip(robot.mapped_smpl_joints, robot.orientation_weights):
         j = JOINT_INDEX[name]
-        chosen.update({j, SMPL_BODY_PARENTS[j]})
+        chosen.add(SMPL_BODY_PARENTS[j])
+        if orientation_weight > 0:
+            chosen.add(j)
     chosen -= {0, -1} | {JOINT_INDEX[m] for m in missing}
     return sorted(chosen)
 

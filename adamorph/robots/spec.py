@@ -71,6 +71,7 @@ class RobotSpec:
     feet: tuple[FootSpec, ...]
     default_dof: dict[str, float] = field(default_factory=dict)
     joint_limits: dict[str, tuple[float, float]] = field(default_factory=dict)  # rad (m): narrows the model's ranges
+    shoulder_half_width_m: float | None = None  # midline -> shoulder joint; None: arms keep the human's width
 
     def error(self, problem: str) -> RobotSpecError:
         return RobotSpecError(f"{self.source}: {problem}")
@@ -131,6 +132,11 @@ def parse_robot_file(path: Path) -> RobotSpec:
         if not 0.05 < value < 5.0:
             raise fail(f"scale.{seg} = {value} is implausible")
         scale[seg] = value
+    shoulder_half_width = scale_t.get("shoulder_half_width_m")
+    if shoulder_half_width is not None:
+        if not isinstance(shoulder_half_width, (int, float)) or not 0.02 < float(shoulder_half_width) < 1.0:
+            raise fail(f"scale.shoulder_half_width_m = {shoulder_half_width!r}: expected metres between 0.02 and 1")
+        shoulder_half_width = float(shoulder_half_width)
     map_t = _get(data, "map", dict, "", fail)
     targets = []
     for joint, entry in map_t.items():
@@ -193,4 +199,5 @@ def parse_robot_file(path: Path) -> RobotSpec:
         feet=tuple(sorted(feet, key=lambda f: f.side)),
         default_dof=default_dof,
         joint_limits=joint_limits,
+        shoulder_half_width_m=shoulder_half_width,
     )

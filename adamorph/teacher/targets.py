@@ -12,6 +12,13 @@ teacher fake that twist with shoulder yaw, and on robots whose elbow bends both 
 jump to the mirrored arm (shoulder yaw +-170 deg, elbow bent the other way) once the twist passed
 90 deg. The elbow target is the parent's rotation times the swing of the elbow's local rotation;
 the twist still reaches the robot through the wrist target, which keeps the full rotation.
+
+Shoulder width: a robot file may give ``scale.shoulder_half_width_m`` (midline to shoulder
+joint). Segment scales keep the human's proportions, so on a robot with much broader shoulders
+(Atlas: 0.34 m against a scaled human's 0.16 m) the arm targets sat 17 cm inside its shoulders,
+and the solver bent and twisted every arm inwards to reach them. With the key set, each arm's
+targets (shoulder, elbow, wrist) move sideways in the chest frame by the difference, so the arm
+moves relative to the robot's own shoulder.
 """
 
 from __future__ import annotations
@@ -82,10 +89,30 @@ def orientation_targets(clip: HumanClip, global_rot: np.ndarray) -> np.ndarray:
     return targets
 
 
+ARM_JOINTS = {side: tuple(JOINT_INDEX[f"{side}_{j}"] for j in ("shoulder", "elbow", "wrist")) for side in ("left", "right")}
+
+
+def widen_shoulders(clip: HumanClip, scaled: np.ndarray, global_rot: np.ndarray, scales: dict[str, float],
+                    robot_half_width: float) -> None:
+    """Shift each scaled arm chain sideways (in place) so the human shoulder lands at the robot's
+    shoulder half-width; the shift turns with the chest (SMPL x = left)."""
+    rest = np.zeros((NUM_BODY_JOINTS, 3))
+    for j in range(1, NUM_BODY_JOINTS):
+        rest[j] = rest[SMPL_BODY_PARENTS[j]] + clip.rest_offsets[j]
+    rest = scale_down_the_tree(rest[None], scales)[0]
+    chest = global_rot[:, JOINT_INDEX["spine3"]]
+    for side, outward in (("left", 1.0), ("right", -1.0)):
+        human_half_width = outward * (rest[ARM_JOINTS[side][0], 0] - rest[0, 0])
+        shift = chest @ np.array([outward * (robot_half_width - human_half_width), 0.0, 0.0])
+        scaled[:, list(ARM_JOINTS[side])] += shift[:, None]
+
+
 def build_targets(clip: HumanClip, robot: Robot) -> TeacherTargets:
     global_rot, global_pos = clip.global_joints()
     scales = segment_scales(clip, robot)
     scaled = scale_down_the_tree(global_pos, scales)
+    if robot.spec.shoulder_half_width_m is not None:
+        widen_shoulders(clip, scaled, global_rot, scales, robot.spec.shoulder_half_width_m)
     contacts = detect_foot_contacts(global_pos, clip.fps)
     # Ground: put the scaled ankles, where planted, at the robot's ankle height above z = 0.
     ankles = scaled[:, [JOINT_INDEX["left_ankle"], JOINT_INDEX["right_ankle"]], 2]

@@ -35,6 +35,8 @@ def _write(tmp_path, text: str, name: str = "unitree_h1"):
         (lambda t: t + "\n[joint_limits]\nleft_knee = [0.0]\n", "joint_limits.left_knee' must be a list of 2 numbers"),
         (lambda t: t + "\n[joint_limits]\nleft_knee = [-1.0, 1.0]\n", "wider than the model's range"),
         (lambda t: 'joint_limits = "none"\n' + t, "'joint_limits' must be a table"),
+        (lambda t: t.replace("arms = ", "shoulder_half_width_m = 3.0\narms = "), "scale.shoulder_half_width_m = 3.0"),
+        (lambda t: t.replace("arms = ", 'shoulder_half_width_m = "wide"\narms = '), "expected metres between 0.02 and 1"),
     ],
 )
 def test_bad_file_gives_clear_error(tmp_path, edit, message):

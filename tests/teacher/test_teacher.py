@@ -204,3 +204,60 @@ def test_overhead_arms_stay_on_one_branch():
         assert speed < 4.0, (name, speed)
         assert metrics["activity_pcc"] > 0.88, (name, metrics["activity_pcc"])
         assert metrics["root_speed_pcc"] > 0.9, (name, metrics["root_speed_pcc"])
+
+
+def test_forearm_points_aim_h1_forearms():
+    """H1 has no hand link, so its robot file puts the SMPL wrists on the forearm as points.
+    Before, only a weak elbow orientation aimed the forearm, and on the run both shoulder yaws
+    sat at their limit in 93-100 % of the frames (measured); now in none of the frames
+    (measured 0 %), and the walk's activity PCC is 0.87 (was 0.80)."""
+    from adamorph.metrics import driving_joints
+    from adamorph.motion.skeleton import JOINT_INDEX
+
+    robot = get_robot("unitree_h1")
+    wrists = [robot.mapped_smpl_joints.index(f"{side}_wrist") for side in ("left", "right")]
+    assert np.all(robot.orientation_weights[wrists] == 0)
+    # Position-only wrists: human activity counts the elbow rotations that move them, not the hands.
+    chosen = driving_joints(robot, [])
+    assert JOINT_INDEX["left_elbow"] in chosen and JOINT_INDEX["left_wrist"] not in chosen
+    run = load_motion(RUN)
+    targets = build_targets(run, robot)
+    traj = TeacherSolver(robot).solve(targets)
+    lo, hi = robot.joint_ranges.T
+    for side in ("left", "right"):
+        k = robot.joint_names.index(f"{side}_shoulder_yaw")
+        at_limit = (traj.dof_pos[:, k] <= lo[k] + 0.02) | (traj.dof_pos[:, k] >= hi[k] - 0.02)
+        assert at_limit.mean() < 0.2, (side, at_limit.mean())
+    walk = load_motion(WALK_NORMAL)
+    targets = build_targets(walk, robot)
+    metrics = evaluate(walk, robot, TeacherSolver(robot).solve(targets), targets.contacts, check_self_collision=False)
+    assert metrics["activity_pcc"] > 0.84, metrics["activity_pcc"]
+
+
+def test_shoulder_half_width_moves_the_arm_targets(walk):
+    """Atlas's robot file gives its shoulder half-width (0.336 m): in the rest pose each arm's
+    targets move sideways so the shoulder target lands there, elbow and wrist with it, and
+    nothing else moves. Without the key the arms keep the scaled human's width."""
+    from dataclasses import replace
+
+    from adamorph.motion.skeleton import JOINT_INDEX
+
+    frames = 3
+    standing = geo.axis_angle_to_matrix(np.array([np.pi / 2, 0, 0]))  # SMPL y-up -> world z-up
+    rest = replace(walk, root_position=np.tile([0.0, 0.0, 0.95], (frames, 1)),
+                   root_rotation=np.broadcast_to(standing, (frames, 3, 3)).copy(),
+                   local_rotations=np.broadcast_to(np.eye(3), (frames, NUM_BODY_JOINTS - 1, 3, 3)).copy())
+    atlas = get_robot("atlas")
+    assert atlas.spec.shoulder_half_width_m == pytest.approx(0.336)
+    wide = build_targets(rest, atlas).human_positions
+    narrow = build_targets(rest, replace(atlas, spec=replace(atlas.spec, shoulder_half_width_m=None))).human_positions
+    pelvis = wide[:, JOINT_INDEX["pelvis"]]
+    # This standing pose turns SMPL about x only, so SMPL +x (left) stays world +x.
+    np.testing.assert_allclose(wide[:, JOINT_INDEX["left_shoulder"], 0] - pelvis[:, 0], 0.336, atol=1e-9)
+    np.testing.assert_allclose(wide[:, JOINT_INDEX["right_shoulder"], 0] - pelvis[:, 0], -0.336, atol=1e-9)
+    arm_joints = [JOINT_INDEX[f"{s}_{j}"] for s in ("left", "right") for j in ("shoulder", "elbow", "wrist")]
+    shift = wide[:, arm_joints] - narrow[:, arm_joints]
+    np.testing.assert_allclose(shift[:, :3], shift[:, :1].repeat(3, axis=1), atol=1e-9)  # one shift per arm
+    assert shift[0, 0, 0] > 0.1 and shift[0, 3, 0] < -0.1  # outwards, ~17 cm
+    others = [j for j in range(NUM_BODY_JOINTS) if j not in arm_joints]
+    np.testing.assert_allclose(wide[:, others], narrow[:, others], atol=1e-12)
