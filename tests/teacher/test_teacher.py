@@ -210,7 +210,7 @@ def test_forearm_points_aim_h1_forearms():
     """H1 has no hand link, so its robot file puts the SMPL wrists on the forearm as points.
     Before, only a weak elbow orientation aimed the forearm, and on the run both shoulder yaws
     sat at their limit in 93-100 % of the frames (measured); now in none of the frames
-    (measured 0 %), and the walk's activity PCC is 0.87 (was 0.80)."""
+    (measured 0 %), and the walk's activity PCC is 0.86 (was 0.80)."""
     from adamorph.metrics import driving_joints
     from adamorph.motion.skeleton import JOINT_INDEX
 
