@@ -132,8 +132,19 @@ def consistency_signals(clip: HumanClip, robot: Robot, traj: RobotTrajectory) ->
     if clip.num_frames != traj.num_frames:
         raise ValueError(f"{traj.robot}: {traj.num_frames} frames, the human clip {clip.num_frames}")
     human = human_activity(clip.local_rotations, clip.fps, driving_joints(robot, clip.missing_joints))
-    return {"root_speed": (speed(clip.root_position, clip.fps), speed(traj.root_pos, traj.fps)),
+    return {"root_speed": (speed(clip.root_position, clip.fps), speed(robot_pelvis_positions(robot, traj), traj.fps)),
             "activity": (human, robot_activity(traj.dof_pos, traj.fps))}
+
+
+def robot_pelvis_positions(robot: Robot, traj: RobotTrajectory) -> np.ndarray:
+    """(T, 3) world positions of the robot point that tracks the human pelvis joint (the
+    ``map.pelvis`` body's calibrated point). The human side of the root-speed PCC is the pelvis
+    joint, so the robot side is the same anatomical point, not the free joint's body origin:
+    on Booster T1 the free joint sits on the trunk, whose speed differs from the pelvis' whenever
+    the waist turns."""
+    index = robot.mapped_smpl_joints.index("pelvis")
+    rot = geo.quat_wxyz_to_matrix(traj.root_quat_wxyz)
+    return tracked_point_positions(robot, traj.root_pos, rot, traj.dof_pos)[:, index]
 
 
 def envelope(signal: np.ndarray, fps: float) -> np.ndarray:

@@ -8,10 +8,13 @@ squared residual blocks, each weighted:
     ground        w_g min(0, z_c(t))^2                         toe/heel points c, every frame
     contact       w_z z_c(t)^2 + w_s |xy_c(t) - xy_c(t-1)|^2   while the human's foot is planted
     smoothness    w_v |s_t - s_{t-1}|^2 + w_a |s_{t+1} - 2 s_t + s_{t-1}|^2   s = (p, R, q)
+    root speed    w_rv |(p_t - p_{t-1}) - (x*_t - x*_{t-1})|^2   x* = the root body's target
     posture       w_r |q_t - q_default|^2
     self-contact  w_c min(0, d + 5 mm)^2 per MuJoCo contact (opt-in, ``collisions.py``)
 
-Joint limits are hard bounds: every step is projected into [q_min, q_max]. The per-frame terms
+The root-speed term keeps the human's speed profile on near-still takes, where the arms
+otherwise pulled the root around (the paper's root-speed PCC); it has the velocity term's
+sparsity, so it only adds to that band's weights. Joint limits are hard bounds: every step is projected into [q_min, q_max]. The per-frame terms
 and the sliding blocks run in compiled kernels (``kernel.py``). Smoothness and foot sliding
 couple neighbouring frames, so the Gauss-Newton matrix is block-banded with half-band 2n; it is
 written straight into LAPACK banded storage and factorised by banded Cholesky (``dpbtrf``) in
@@ -57,6 +60,7 @@ class TeacherConfig:
     acceleration_weight: float = 0.1  # joint positions (rad / frame^2); lower tracks the rhythm better, higher is smoother
     root_acceleration_weight: float = 50.0  # root position (m / frame^2); keeps contact switches smooth
     root_rotation_acceleration_weight: float = 5.0
+    root_velocity_weight: float = 30.0  # root position steps vs the root target's steps (m / frame): the root keeps the human's speed profile
     posture_weight: float = 1e-4
     self_collision_weight: float = 0.0  # > 0: push penetrating body pairs apart (MuJoCo contacts; slower)
     joint_step_damping: float = 1e-3  # added to the Gauss-Newton diagonal of every joint (per rad^2)
@@ -147,7 +151,10 @@ class TeacherSolver:
         n = self.n
         accel = np.full(n, config.acceleration_weight)
         accel[0:3], accel[3:6] = config.root_acceleration_weight, config.root_rotation_acceleration_weight
-        self.w_smooth = (np.full(n, config.velocity_weight), accel)
+        velocity = np.full(n, config.velocity_weight)
+        velocity[0:3] += config.root_velocity_weight
+        self.w_smooth = (velocity, accel)
+        self._root_steps = None  # (T-1, 3) the pelvis target's steps, set per solve
         self.posture = np.clip(robot.default_dof_pos, lo, hi)
         # Marquardt damping scales the diagonal, which is ~0 along a singular direction (a
         # straight knee moves the foot only to second order): a floor keeps those steps small.
@@ -165,7 +172,12 @@ class TeacherSolver:
     def _state_differences(self, p, rot, q) -> tuple[np.ndarray, np.ndarray]:
         rel = geo.so3_log(rot[1:] @ np.swapaxes(rot[:-1], -1, -2))  # world-frame angular steps
         first = np.concatenate([np.diff(p, axis=0), rel, np.diff(q, axis=0)], axis=1)
-        return first, np.diff(first, axis=0)
+        second = np.diff(first, axis=0)
+        if self._root_steps is not None and self.config.root_velocity_weight > 0:
+            # The velocity term of the root position follows the pelvis target's own steps
+            # (the acceleration term stays absolute: it smooths the root).
+            first[:, 0:3] -= self._root_steps
+        return first, second
 
     def _workspace(self, frames: int) -> dict[str, np.ndarray]:
         n = self.n
@@ -297,6 +309,8 @@ class TeacherSolver:
 
     def _solve(self, targets: TeacherTargets) -> RobotTrajectory:
         cfg = self.config
+        root_map = [i for i, b in enumerate(self.robot.map_body_ids) if b == self.robot.tree.root_body]
+        self._root_steps = np.diff(targets.positions[:, root_map[0] if root_map else 0], axis=0)
         p, rot, q = self._initial_state(targets)
         q = np.clip(q, self.lower, self.upper)
         damping = cfg.initial_damping

@@ -283,8 +283,11 @@ def log_scene(rec: rr.RecordingStream, scene: Scene, robots: list[str], layout: 
             _send_transforms(rec, path, robot_times, pos[:, body], quat_xyzw[:, i])
             stats.entities.append(path)
             stats.static_vertices += body_meshes[body].num_vertices
+        pelvis = robot.mapped_smpl_joints.index("pelvis")  # the point metrics.robot_pelvis_positions uses
+        pelvis_body = robot.map_body_ids[pelvis]
+        pelvis_pos = pos[:, pelvis_body] + rot[:, pelvis_body] @ robot.tracked_points[pelvis]
         _log_series(rec, f"/plots/root_speed/{entity_part(name)}", robot_frames[1:], traj.fps,
-                    mt.speed(traj.root_pos, traj.fps), name, color)
+                    mt.speed(pelvis_pos, traj.fps), name, color)
         _log_series(rec, f"/plots/activity/{entity_part(name)}", robot_frames[1:], traj.fps,
                     mt.robot_activity(traj.dof_pos, traj.fps), name, color)
         margin = limit_margin(traj)

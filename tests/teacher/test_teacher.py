@@ -12,7 +12,7 @@ from adamorph.teacher import TeacherSolver, build_targets, retarget_with_teacher
 from adamorph.robots.kinematics import jacobians
 from adamorph.teacher import kernel
 from adamorph.teacher.solver import HESSIAN, SELF_COLLISION_WEIGHT, TeacherConfig, _Banded
-from tests.conftest import RAISE_HANDS, RUN, WALK_NORMAL
+from tests.conftest import RAISE_HANDS, RUN, WALK_NORMAL, WAVE
 
 
 @pytest.mark.parametrize("frames", [1, 2, 3, 6])
@@ -261,3 +261,39 @@ def test_shoulder_half_width_moves_the_arm_targets(walk):
     assert shift[0, 0, 0] > 0.1 and shift[0, 3, 0] < -0.1  # outwards, ~17 cm
     others = [j for j in range(NUM_BODY_JOINTS) if j not in arm_joints]
     np.testing.assert_allclose(wide[:, others], narrow[:, others], atol=1e-12)
+
+
+def test_root_follows_the_human_root_speed_on_a_near_still_take():
+    """Waving in place: the human pelvis moves ~2 cm/s, so the root-speed PCC measures whether
+    the robot root keeps the human's small sways. Without the root velocity term (weight 0) the
+    root drifted wherever the arms pulled it: TALOS scored 0.56, GR3 0.28 (measured); with the
+    default weight 0.86 and 0.60, and the keypoint error is unchanged."""
+    clip = load_motion(WAVE)
+    for name, floor in (("pal_talos", 0.75), ("fourier_gr3", 0.5)):
+        robot = get_robot(name)
+        targets = build_targets(clip, robot)
+        scores = {}
+        for weight in (0.0, TeacherConfig().root_velocity_weight):
+            traj = TeacherSolver(robot, TeacherConfig(root_velocity_weight=weight)).solve(targets)
+            scores[weight] = evaluate(clip, robot, traj, targets.contacts, check_self_collision=False)
+        with_term, without = scores[TeacherConfig().root_velocity_weight], scores[0.0]
+        assert with_term["root_speed_pcc"] > max(floor, without["root_speed_pcc"] + 0.2), (name, with_term, without)
+        assert with_term["keypoint_error_mm"] < without["keypoint_error_mm"] + 1.0, name
+
+
+def test_root_speed_is_measured_at_the_robot_pelvis(walk):
+    """Booster T1's free joint sits on its trunk; the root-speed PCC's robot side is the point
+    that tracks the human pelvis (on the Waist body), as the human side is the pelvis joint."""
+    from adamorph.metrics import consistency_signals, robot_pelvis_positions, speed
+
+    robot = get_robot("booster_t1")
+    assert robot.tree.body_names[robot.tree.root_body] == "Trunk"
+    targets = build_targets(walk, robot)
+    traj = TeacherSolver(robot).solve(targets)
+    pelvis = robot_pelvis_positions(robot, traj)
+    m = robot.mapped_smpl_joints.index("pelvis")
+    assert robot.tree.body_names[robot.map_body_ids[m]] == "Waist"
+    pos, rot = robot.fk(traj.root_pos, traj.root_quat_wxyz, traj.dof_pos)
+    np.testing.assert_allclose(pelvis, pos[:, m] + rot[:, m] @ robot.tracked_points[m], atol=1e-9)
+    assert np.linalg.norm(pelvis - traj.root_pos, axis=1).min() > 0.05  # not the trunk origin
+    np.testing.assert_allclose(consistency_signals(walk, robot, traj)["root_speed"][1], speed(pelvis, traj.fps))
