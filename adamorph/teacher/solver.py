@@ -14,8 +14,8 @@ squared residual blocks, each weighted:
 
 The root-speed term keeps the human's speed profile on near-still takes, where the arms
 otherwise pulled the root around (the paper's root-speed PCC); it has the velocity term's
-sparsity, so it only adds to that band's weights. Joint limits are hard bounds: every step is projected into [q_min, q_max]. The per-frame terms
-and the sliding blocks run in compiled kernels (``kernel.py``). Smoothness and foot sliding
+sparsity, so it only adds to that band's weights. Joint limits are hard bounds: every step is
+projected into [q_min, q_max]. The per-frame terms and the sliding blocks run in compiled kernels (``kernel.py``). Smoothness and foot sliding
 couple neighbouring frames, so the Gauss-Newton matrix is block-banded with half-band 2n; it is
 written straight into LAPACK banded storage and factorised by banded Cholesky (``dpbtrf``) in
 O(T n^3) instead of a dense O((T n)^3) solve. A few frame-by-frame steps come first (a dense
@@ -154,7 +154,8 @@ class TeacherSolver:
         velocity = np.full(n, config.velocity_weight)
         velocity[0:3] += config.root_velocity_weight
         self.w_smooth = (velocity, accel)
-        self._root_steps = None  # (T-1, 3) the pelvis target's steps, set per solve
+        root_map = [i for i, b in enumerate(robot.map_body_ids) if b == tree.root_body]
+        self.root_target = root_map[0] if root_map else 0  # the map entry that anchors the root
         self.posture = np.clip(robot.default_dof_pos, lo, hi)
         # Marquardt damping scales the diagonal, which is ~0 along a singular direction (a
         # straight knee moves the foot only to second order): a floor keeps those steps small.
@@ -162,21 +163,19 @@ class TeacherSolver:
 
     # ---- state helpers -------------------------------------------------------------------
     def _initial_state(self, targets: TeacherTargets) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        root_map = [i for i, b in enumerate(self.robot.map_body_ids) if b == self.robot.tree.root_body]
-        m = root_map[0] if root_map else 0
-        position = targets.positions[:, m].copy()
-        rotation = targets.rotations[:, m].copy()
+        position = targets.positions[:, self.root_target].copy()
+        rotation = targets.rotations[:, self.root_target].copy()
         dof = np.broadcast_to(self.posture, (len(position), self.robot.dof)).copy()
         return position, rotation, dof
 
-    def _state_differences(self, p, rot, q) -> tuple[np.ndarray, np.ndarray]:
+    def _state_differences(self, targets: TeacherTargets, p, rot, q) -> tuple[np.ndarray, np.ndarray]:
         rel = geo.so3_log(rot[1:] @ np.swapaxes(rot[:-1], -1, -2))  # world-frame angular steps
         first = np.concatenate([np.diff(p, axis=0), rel, np.diff(q, axis=0)], axis=1)
         second = np.diff(first, axis=0)
-        if self._root_steps is not None and self.config.root_velocity_weight > 0:
-            # The velocity term of the root position follows the pelvis target's own steps
-            # (the acceleration term stays absolute: it smooths the root).
-            first[:, 0:3] -= self._root_steps
+        if self.config.root_velocity_weight > 0:
+            # The velocity term of the root position follows the root target's own steps (the
+            # root-speed term); the acceleration term stays absolute: it smooths the root.
+            first[:, 0:3] -= np.diff(targets.positions[:, self.root_target], axis=0)
         return first, second
 
     def _workspace(self, frames: int) -> dict[str, np.ndarray]:
@@ -208,7 +207,7 @@ class TeacherSolver:
         cfg, c = self.config, self.compiled
         work = work if work is not None else self._workspace(len(p))
         planted = self._frame_terms(targets, p, rot, q, build, work)
-        first, second = self._state_differences(p, rot, q)
+        first, second = self._state_differences(targets, p, rot, q)
         cost = float(work["cost"].sum())
         if not build:
             cost += kernel.sliding_cost(planted, cfg.contact_slide_weight, work["foot_xy"])
@@ -309,8 +308,6 @@ class TeacherSolver:
 
     def _solve(self, targets: TeacherTargets) -> RobotTrajectory:
         cfg = self.config
-        root_map = [i for i, b in enumerate(self.robot.map_body_ids) if b == self.robot.tree.root_body]
-        self._root_steps = np.diff(targets.positions[:, root_map[0] if root_map else 0], axis=0)
         p, rot, q = self._initial_state(targets)
         q = np.clip(q, self.lower, self.upper)
         damping = cfg.initial_damping
