@@ -8,7 +8,7 @@ squared residual blocks, each weighted:
     ground        w_g min(0, z_c(t))^2                         toe/heel points c, every frame
     contact       w_z z_c(t)^2 + w_s |xy_c(t) - xy_c(t-1)|^2   while the human's foot is planted
     smoothness    w_v |s_t - s_{t-1}|^2 + w_a |s_{t+1} - 2 s_t + s_{t-1}|^2   s = (p, R, q)
-    root speed    w_rv |(p_t - p_{t-1}) - (x*_t - x*_{t-1})|^2   x* = the root body's target
+    root speed    w_rv |(p_t - p_{t-1}) - (x*_t - x*_{t-1})|^2   x* = the pelvis target
     posture       w_r |q_t - q_default|^2
     self-contact  w_c min(0, d + 5 mm)^2 per MuJoCo contact (opt-in, ``collisions.py``)
 
@@ -156,6 +156,7 @@ class TeacherSolver:
         self.w_smooth = (velocity, accel)
         root_map = [i for i, b in enumerate(robot.map_body_ids) if b == tree.root_body]
         self.root_target = root_map[0] if root_map else 0  # the map entry that anchors the root
+        self.pelvis_target = robot.mapped_smpl_joints.index("pelvis")  # every robot file maps it
         self.posture = np.clip(robot.default_dof_pos, lo, hi)
         # Marquardt damping scales the diagonal, which is ~0 along a singular direction (a
         # straight knee moves the foot only to second order): a floor keeps those steps small.
@@ -173,9 +174,10 @@ class TeacherSolver:
         first = np.concatenate([np.diff(p, axis=0), rel, np.diff(q, axis=0)], axis=1)
         second = np.diff(first, axis=0)
         if self.config.root_velocity_weight > 0:
-            # The velocity term of the root position follows the root target's own steps (the
-            # root-speed term); the acceleration term stays absolute: it smooths the root.
-            first[:, 0:3] -= np.diff(targets.positions[:, self.root_target], axis=0)
+            # The velocity term of the root position follows the pelvis target's steps (the
+            # root-speed term), also where the free joint is elsewhere (T1: on the trunk, whose
+            # own target, the chest, sways more); the acceleration term stays absolute.
+            first[:, 0:3] -= np.diff(targets.positions[:, self.pelvis_target], axis=0)
         return first, second
 
     def _workspace(self, frames: int) -> dict[str, np.ndarray]:
