@@ -28,7 +28,7 @@ pose itself.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.linalg import lapack
@@ -44,6 +44,15 @@ from adamorph.teacher.targets import TeacherTargets
 
 
 COST, GRADIENT, HESSIAN = 0, 1, 2  # what an evaluation builds (kernel.evaluate_frames' build)
+# Re-seeding the per-frame start across IK branch jumps (``TeacherSolver._reseed_jumps``).
+# Measured on 64 clips x 12 robots: 4 passes of 2 LM steps keep ~80 % of the gain of walking
+# every jump frame by frame (30 passes of 4 steps) at a quarter of its cost.
+RESEED_JUMP_RADPS = 12.0  # a joint step faster than this ...
+RESEED_SPIKE = 2.0  # ... and this many times its steps before and after is a jump, not a fast motion
+RESEED_SLACK = 0.2  # how much higher a frame's own cost may get to stay on its neighbour's branch
+RESEED_SWEEPS = 2  # forward + backward pass pairs
+RESEED_SPAN = 30  # frames re-solved after one jump
+RESEED_STEPS = 2  # LM steps per re-solve
 SELF_COLLISION_WEIGHT = 100.0  # `adamorph ik --avoid-self-collision` (measured: 126 -> 10 frames on G1's walk)
 
 
@@ -65,6 +74,7 @@ class TeacherConfig:
     self_collision_weight: float = 0.0  # > 0: push penetrating body pairs apart (MuJoCo contacts; slower)
     joint_step_damping: float = 1e-3  # added to the Gauss-Newton diagonal of every joint (per rad^2)
     per_frame_steps: int = 4  # frame-by-frame steps before the coupled solve (cheap start)
+    reseed_jumps: bool = True  # re-solve frames that jumped to another IK branch than their neighbours
     max_steps: int = 20  # Gauss-Newton steps tried (rejected ones included)
     max_factorisations: int = 8  # banded Cholesky factorisations (the expensive part of a step)
     fresh_steps: int = 5  # the first steps each get a fresh factorisation ...
@@ -243,7 +253,7 @@ class TeacherSolver:
         """(T, M, 3) world positions of the tracked points of the mapped bodies."""
         return tracked_point_positions(self.robot, p, rot, q, self.tracked_points)
 
-    def _per_frame_start(self, targets: TeacherTargets, p, rot, q, work):
+    def _per_frame_start(self, targets: TeacherTargets, p, rot, q, work, steps: int | None = None):
         """A few Levenberg-Marquardt steps of every frame on its own (per-frame terms only: no
         smoothness, no sliding), accepted frame by frame. Each costs one dense n x n solve per
         frame instead of a banded factorisation, and brings every frame close to its own IK
@@ -252,7 +262,7 @@ class TeacherSolver:
         frames = len(p)
         damping = np.full(frames, cfg.initial_damping)
         delta = np.zeros((frames, self.n))
-        for _ in range(cfg.per_frame_steps):
+        for _ in range(cfg.per_frame_steps if steps is None else steps):
             self._frame_terms(targets, p, rot, q, HESSIAN, work)
             cost = work["cost"].copy()
             frozen = self._at_limit(work["grad"], q)
@@ -264,6 +274,62 @@ class TeacherSolver:
             rot = np.where(better[:, None, None], cand_rot, rot)
             q = np.where(better[:, None], cand_q, q)
             damping = np.where(better, np.maximum(damping / 3.0, 1e-7), damping * 10.0)
+        return p, rot, q
+
+    def _frame_costs(self, targets: TeacherTargets, p, rot, q) -> np.ndarray:
+        work = self._workspace(len(p))
+        self._frame_terms(targets, p, rot, q, COST, work)
+        return work["cost"].copy()
+
+    @staticmethod
+    def _jumps(q: np.ndarray, limit: float) -> np.ndarray:
+        """Frame pairs (t, t+1) where some joint steps by more than ``limit`` and by more than
+        RESEED_SPIKE times its steps just before and after: a discontinuity, not a fast motion."""
+        step = np.abs(np.diff(q, axis=0))
+        padded = np.pad(step, ((1, 1), (0, 0)))
+        around = np.maximum(padded[:-2], padded[2:])
+        return np.flatnonzero(((step > limit) & (step > RESEED_SPIKE * around)).any(axis=1))
+
+    def _reseed_jumps(self, targets: TeacherTargets, p, rot, q):
+        """Frames solved on their own can land on different IK branches than their neighbours
+        (an arm reaching overhead with the elbow bent either way), and the coupled solve, a
+        local method, then keeps the jump. After every jump, the frames up to the next jump
+        (at most RESEED_SPAN) are solved again from the joints before it and take that solution
+        where it lies closer to those joints and costs at most RESEED_SLACK more; then the same
+        backwards."""
+        frames = len(q)
+        limit = RESEED_JUMP_RADPS / targets.fps
+        costs = self._frame_costs(targets, p, rot, q)
+        for direction in (1, -1) * RESEED_SWEEPS:
+            jumps = self._jumps(q, limit)
+            if not len(jumps):
+                break
+            fix, seed = [], []
+            for k, jump in enumerate(jumps):
+                if direction == 1:
+                    end = jumps[k + 1] if k + 1 < len(jumps) else frames - 1
+                    span = np.arange(jump + 1, min(end, jump + RESEED_SPAN) + 1)
+                    anchor = jump
+                else:
+                    start = jumps[k - 1] + 1 if k > 0 else 0
+                    span = np.arange(max(start, jump + 1 - RESEED_SPAN), jump + 1)
+                    anchor = jump + 1
+                fix.append(span)
+                seed.append(np.full(len(span), anchor))
+            fix, seed = np.concatenate(fix), np.concatenate(seed)
+            fix, first = np.unique(fix, return_index=True)
+            seed = seed[first]
+            sub = replace(targets, positions=targets.positions[fix], rotations=targets.rotations[fix],
+                          contacts=targets.contacts[fix])
+            cand = self._per_frame_start(sub, p[fix].copy(), rot[fix].copy(), q[seed].copy(),
+                                         self._workspace(len(fix)), RESEED_STEPS)
+            new = self._frame_costs(sub, *cand)
+            closer = np.abs(cand[2] - q[seed]).max(axis=1) < np.abs(q[fix] - q[seed]).max(axis=1)
+            take = closer & (new <= costs[fix] * (1.0 + RESEED_SLACK))
+            if take.any():
+                idx = fix[take]
+                p[idx], rot[idx], q[idx] = cand[0][take], cand[1][take], cand[2][take]
+                costs[idx] = new[take]
         return p, rot, q
 
     def _at_limit(self, grad: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -315,6 +381,8 @@ class TeacherSolver:
         damping = cfg.initial_damping
         work = self._workspace(len(p))
         p, rot, q = self._per_frame_start(targets, p, rot, q, work)
+        if cfg.reseed_jumps:
+            p, rot, q = self._reseed_jumps(targets, p, rot, q)
         cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN, work=work)
         have_hessian, fresh = True, False
         factor, frozen, reuses, factorisations, accepted = None, np.zeros(0, dtype=np.int64), 0, 0, 0

@@ -12,7 +12,7 @@ from adamorph.teacher import TeacherSolver, build_targets, retarget_with_teacher
 from adamorph.robots.kinematics import jacobians
 from adamorph.teacher import kernel
 from adamorph.teacher.solver import HESSIAN, SELF_COLLISION_WEIGHT, TeacherConfig, _Banded
-from tests.conftest import RAISE_HANDS, RUN, WALK_NORMAL, WAVE
+from tests.conftest import BYE, RAISE_HANDS, RUN, WALK_NORMAL, WAVE
 
 
 @pytest.mark.parametrize("frames", [1, 2, 3, 6])
@@ -142,7 +142,10 @@ def test_large_initial_yaw_does_not_break_it():
     base = retarget_with_teacher(clip, robot)
     rotated = retarget_with_teacher(turned, robot)
     assert rotated.keypoint_error_m.mean() < base.keypoint_error_m.mean() + 0.005
-    np.testing.assert_allclose(rotated.dof_pos, base.dof_pos, atol=0.05)
+    # The same motion, to rounding: re-seeding takes threshold decisions per frame, which rounding
+    # can tip (measured: 3 of 1,972 joint values differ by up to 0.074 rad, the rest < 0.05).
+    difference = np.abs(rotated.dof_pos - base.dof_pos)
+    assert np.mean(difference < 0.05) > 0.99 and difference.max() < 0.15, difference.max()
 
 
 def test_self_collision_term_cuts_collision_frames(walk):
@@ -266,10 +269,11 @@ def test_shoulder_half_width_moves_the_arm_targets(walk):
 def test_root_follows_the_human_root_speed_on_a_near_still_take():
     """Waving in place: the human pelvis moves ~2 cm/s, so the root-speed PCC measures whether
     the robot root keeps the human's small sways. Without the root velocity term (weight 0) the
-    root drifted wherever the arms pulled it: TALOS scored 0.56, GR3 0.28 (measured); with the
-    default weight 0.86 and 0.60, and the keypoint error is unchanged."""
+    root drifted wherever the arms pulled it: TALOS scored 0.60, GR3 0.82 (measured, with
+    re-seeding; 0.56 and 0.28 without); with the default weight 0.89 and 0.91, and the keypoint
+    error is unchanged."""
     clip = load_motion(WAVE)
-    for name, floor in (("pal_talos", 0.75), ("fourier_gr3", 0.5)):
+    for name, floor, gain in (("pal_talos", 0.8, 0.2), ("fourier_gr3", 0.85, 0.05)):
         robot = get_robot(name)
         targets = build_targets(clip, robot)
         scores = {}
@@ -277,7 +281,7 @@ def test_root_follows_the_human_root_speed_on_a_near_still_take():
             traj = TeacherSolver(robot, TeacherConfig(root_velocity_weight=weight)).solve(targets)
             scores[weight] = evaluate(clip, robot, traj, targets.contacts, check_self_collision=False)
         with_term, without = scores[TeacherConfig().root_velocity_weight], scores[0.0]
-        assert with_term["root_speed_pcc"] > max(floor, without["root_speed_pcc"] + 0.2), (name, with_term, without)
+        assert with_term["root_speed_pcc"] > max(floor, without["root_speed_pcc"] + gain), (name, with_term, without)
         assert with_term["keypoint_error_mm"] < without["keypoint_error_mm"] + 1.0, name
 
 
@@ -297,3 +301,21 @@ def test_root_speed_is_measured_at_the_robot_pelvis(walk):
     np.testing.assert_allclose(pelvis, pos[:, m] + rot[:, m] @ robot.tracked_points[m], atol=1e-9)
     assert np.linalg.norm(pelvis - traj.root_pos, axis=1).min() > 0.05  # not the trunk origin
     np.testing.assert_allclose(consistency_signals(walk, robot, traj)["root_speed"][1], speed(pelvis, traj.fps))
+
+
+@pytest.mark.parametrize(("clip_path", "name"), [(WAVE, "fourier_gr3"), (BYE, "apptronik_apollo"), (BYE, "atlas")])
+def test_reseeding_removes_ik_branch_jumps(clip_path, name):
+    """Frames solved on their own land on different IK branches, and the coupled solve kept
+    those jumps: without re-seeding GR3 on the wave and Apollo and Atlas on the bye moved a joint
+    at 19-26 rad/s (measured); with it at most 5.3-5.8, and keypoint error is no higher."""
+    clip = load_motion(clip_path)
+    robot = get_robot(name)
+    targets = build_targets(clip, robot)
+    speeds, errors = {}, {}
+    for reseed in (False, True):
+        traj = TeacherSolver(robot, TeacherConfig(reseed_jumps=reseed)).solve(targets)
+        speeds[reseed] = np.abs(np.diff(traj.dof_pos, axis=0)).max() * clip.fps
+        errors[reseed] = traj.keypoint_error_m.mean()
+    assert speeds[False] > 15.0, speeds  # the jump this test is about
+    assert speeds[True] < 8.0, speeds
+    assert errors[True] < errors[False] + 1e-3
