@@ -16,15 +16,15 @@ The root-speed term keeps the human's speed profile on near-still takes, where t
 otherwise pulled the root around (the paper's root-speed PCC); it has the velocity term's
 sparsity, so it only adds to that band's weights. Joint limits are hard bounds: every step is
 projected into [q_min, q_max]. The per-frame terms and the sliding blocks run in compiled
-kernels (``kernel.py``). Smoothness and foot sliding couple neighbouring frames, so the Gauss-
-Newton matrix is block-banded with half-band 2n; it is written straight into LAPACK banded
+kernels (``kernel.py``). Smoothness and foot sliding couple neighbouring frames, so the
+Gauss-Newton matrix is block-banded with half-band 2n; it is written straight into LAPACK banded
 storage and factorised by banded Cholesky (``dpbtrf``) in O(T n^3) instead of a dense O((T n)^3)
 solve. A few frame-by-frame steps come first (a dense n x n solve per frame, cheap) and late
-steps reuse a factorisation (chord steps): the schedule is in ``_solve``; between the frame-by-
-frame start and the coupled solve, frames that jumped to another IK branch than their neighbours
-are re-solved from the neighbours' joints (``_reseed_jumps``). Frames are never solved one after
-another, so there is no warm start to derail (GMR's large-initial-yaw failure): the initial
-guess of every frame is the human pelvis pose itself.
+steps reuse a factorisation (chord steps): the schedule is in ``_solve``; between the
+frame-by-frame start and the coupled solve, frames that jumped to another IK branch than their
+neighbours are re-solved from the neighbours' joints (``_reseed_jumps``). Frames are never
+solved one after another, so there is no warm start to derail (GMR's large-initial-yaw failure):
+the initial guess of every frame is the human pelvis pose itself.
 """
 
 from __future__ import annotations
