@@ -47,11 +47,11 @@ from adamorph.teacher.targets import TeacherTargets
 
 COST, GRADIENT, HESSIAN = 0, 1, 2  # what an evaluation builds (kernel.evaluate_frames' build)
 # Re-seeding the per-frame start across IK branch jumps (``TeacherSolver._reseed_jumps``).
-# Measured on 64 clips x 12 robots: 4 passes of 2 LM steps keep ~80 % of the gain of walking
+# Measured on 64 clips x 12 robots: 4 passes of 2 LM steps keep most of the gain of walking
 # every jump frame by frame (30 passes of 4 steps) at a quarter of its cost.
 RESEED_JUMP_RADPS = 12.0  # a joint step faster than this ...
 RESEED_SPIKE = 2.0  # ... and this many times its steps before and after is a jump, not a fast motion
-RESEED_SLACK = 0.2  # how much higher a frame's own cost may get to stay on its neighbour's branch
+RESEED_SLACK = 0.05  # how much higher a frame's own cost may get to stay on its neighbour's branch (0.2 let ground penetration in: 13.8 mm on Atlas's walk)
 RESEED_SWEEPS = 2  # forward + backward pass pairs
 RESEED_SPAN = 30  # frames re-solved after one jump
 RESEED_STEPS = 2  # LM steps per re-solve
