@@ -278,8 +278,8 @@ class TeacherSolver:
             damping = np.where(better, np.maximum(damping / 3.0, 1e-7), damping * 10.0)
         return p, rot, q
 
-    def _frame_costs(self, targets: TeacherTargets, p, rot, q) -> np.ndarray:
-        work = self._workspace(len(p))
+    def _frame_costs(self, targets: TeacherTargets, p, rot, q, work: dict[str, np.ndarray] | None = None) -> np.ndarray:
+        work = work if work is not None else self._workspace(len(p))
         self._frame_terms(targets, p, rot, q, COST, work)
         return work["cost"].copy()
 
@@ -292,7 +292,7 @@ class TeacherSolver:
         around = np.maximum(padded[:-2], padded[2:])
         return np.flatnonzero(((step > limit) & (step > RESEED_SPIKE * around)).any(axis=1))
 
-    def _reseed_jumps(self, targets: TeacherTargets, p, rot, q):
+    def _reseed_jumps(self, targets: TeacherTargets, p, rot, q, work: dict[str, np.ndarray]):
         """Frames solved on their own can land on different IK branches than their neighbours
         (an arm reaching overhead with the elbow bent either way), and the coupled solve, a
         local method, then keeps the jump. After every jump, the frames up to the next jump
@@ -301,11 +301,13 @@ class TeacherSolver:
         backwards."""
         frames = len(q)
         limit = RESEED_JUMP_RADPS / targets.fps
-        costs = self._frame_costs(targets, p, rot, q)
+        costs = None  # per-frame costs, evaluated (with the solve's workspace) once a jump is found
         for direction in (1, -1) * RESEED_SWEEPS:
             jumps = self._jumps(q, limit)
             if not len(jumps):
                 break
+            if costs is None:
+                costs = self._frame_costs(targets, p, rot, q, work)
             fix, seed = [], []
             for k, jump in enumerate(jumps):
                 if direction == 1:
@@ -384,7 +386,7 @@ class TeacherSolver:
         work = self._workspace(len(p))
         p, rot, q = self._per_frame_start(targets, p, rot, q, work)
         if cfg.reseed_jumps:
-            p, rot, q = self._reseed_jumps(targets, p, rot, q)
+            p, rot, q = self._reseed_jumps(targets, p, rot, q, work)
         cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN, work=work)
         have_hessian, fresh = True, False
         factor, frozen, reuses, factorisations, accepted = None, np.zeros(0, dtype=np.int64), 0, 0, 0
