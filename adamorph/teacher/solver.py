@@ -22,9 +22,10 @@ storage and factorised by banded Cholesky (``dpbtrf``) in O(T n^3) instead of a 
 solve. A few frame-by-frame steps come first (a dense n x n solve per frame, cheap) and late
 steps reuse a factorisation (chord steps): the schedule is in ``_solve``; between the
 frame-by-frame start and the coupled solve, frames that jumped to another IK branch than their
-neighbours are re-solved from the neighbours' joints (``_reseed_jumps``). Frames are never
-solved one after another, so there is no warm start to derail (GMR's large-initial-yaw failure):
-the initial guess of every frame is the human pelvis pose itself.
+neighbours are re-solved frame by frame from the neighbours' joints (``_reseed_jumps``). The
+first guess of every frame is the human pelvis pose itself, not the previous frame's answer, so
+there is no warm start to derail (GMR's large-initial-yaw failure); the re-seeding takes a
+neighbour's joints only where the frame's own cost stays within 5 %.
 """
 
 from __future__ import annotations
@@ -47,14 +48,17 @@ from adamorph.teacher.targets import TeacherTargets
 
 COST, GRADIENT, HESSIAN = 0, 1, 2  # what an evaluation builds (kernel.evaluate_frames' build)
 # Re-seeding the per-frame start across IK branch jumps (``TeacherSolver._reseed_jumps``).
-# Measured on 64 clips x 12 robots: 4 passes of 2 LM steps keep most of the gain of walking
-# every jump frame by frame (30 passes of 4 steps) at a quarter of its cost.
+# Measured on 64 clips x 12 robots: walking fronts frame by frame, stopping where the branches
+# agree, beat re-solving fixed 30-frame spans from the frame before the jump (activity PCC Atlas
+# 0.773 -> 0.870, TALOS 0.879 -> 0.911, GR2 0.904 -> 0.921) and took less time, since most fronts
+# stop after a few frames; 3 sweeps, 3 steps, 90-frame spans or an 8 rad/s threshold changed
+# medians by < 0.01.
 RESEED_JUMP_RADPS = 12.0  # a joint step faster than this ...
 RESEED_SPIKE = 2.0  # ... and this many times its steps before and after is a jump, not a fast motion
 RESEED_SLACK = 0.05  # how much higher a frame's own cost may get to stay on its neighbour's branch (0.2 let ground penetration in: 13.8 mm on Atlas's walk)
 RESEED_SWEEPS = 2  # forward + backward pass pairs
-RESEED_SPAN = 30  # frames re-solved after one jump
-RESEED_STEPS = 2  # LM steps per re-solve
+RESEED_SPAN = 30  # frames one front walks at most
+RESEED_STEPS = 2  # LM steps per re-solved frame
 SELF_COLLISION_WEIGHT = 100.0  # `adamorph ik --avoid-self-collision` (measured: 126 -> 10 frames on G1's walk)
 
 
@@ -295,10 +299,13 @@ class TeacherSolver:
     def _reseed_jumps(self, targets: TeacherTargets, p, rot, q, work: dict[str, np.ndarray]):
         """Frames solved on their own can land on different IK branches than their neighbours
         (an arm reaching overhead with the elbow bent either way), and the coupled solve, a
-        local method, then keeps the jump. After every jump, the frames up to the next jump
-        (at most RESEED_SPAN) are solved again from the joints before it and take that solution
-        where it lies closer to those joints and costs at most RESEED_SLACK more; then the same
-        backwards."""
+        local method, then keeps the jump. From every jump a front walks forward one frame at
+        a time: the frame is solved again from the joints of the frame before it, and takes
+        that solution where it lies closer to those joints and costs at most RESEED_SLACK
+        more. The front stops where a frame refuses, or where the step to the next frame is
+        no jump any more (the branches agree again), or after RESEED_SPAN frames; then the
+        same backwards. All fronts advance together, so each step is one batched solve of a
+        few frames."""
         frames = len(q)
         limit = RESEED_JUMP_RADPS / targets.fps
         costs = None  # per-frame costs, evaluated (with the solve's workspace) once a jump is found
@@ -308,32 +315,28 @@ class TeacherSolver:
                 break
             if costs is None:
                 costs = self._frame_costs(targets, p, rot, q, work)
-            fix, seed = [], []
-            for k, jump in enumerate(jumps):
-                if direction == 1:
-                    end = jumps[k + 1] if k + 1 < len(jumps) else frames - 1
-                    span = np.arange(jump + 1, min(end, jump + RESEED_SPAN) + 1)
-                    anchor = jump
-                else:
-                    start = jumps[k - 1] + 1 if k > 0 else 0
-                    span = np.arange(max(start, jump + 1 - RESEED_SPAN), jump + 1)
-                    anchor = jump + 1
-                fix.append(span)
-                seed.append(np.full(len(span), anchor))
-            fix, seed = np.concatenate(fix), np.concatenate(seed)
-            fix, first = np.unique(fix, return_index=True)
-            seed = seed[first]
-            sub = replace(targets, positions=targets.positions[fix], rotations=targets.rotations[fix],
-                          contacts=targets.contacts[fix])
-            cand = self._per_frame_start(sub, p[fix].copy(), rot[fix].copy(), q[seed].copy(),
-                                         self._workspace(len(fix)), RESEED_STEPS)
-            new = self._frame_costs(sub, *cand)
-            closer = np.abs(cand[2] - q[seed]).max(axis=1) < np.abs(q[fix] - q[seed]).max(axis=1)
-            take = closer & (new <= costs[fix] * (1.0 + RESEED_SLACK))
-            if take.any():
-                idx = fix[take]
+            front = jumps + 1 if direction == 1 else jumps  # the frame after (before) each jump
+            for _ in range(RESEED_SPAN):
+                front = np.unique(front[(front >= 0) & (front < frames)])
+                if not len(front):
+                    break
+                seed = q[front - direction]
+                # Only frames that still jump from the (re-solved) frame before them.
+                front = front[np.abs(q[front] - seed).max(axis=1) > limit]
+                if not len(front):
+                    break
+                seed = q[front - direction]
+                sub = replace(targets, positions=targets.positions[front], rotations=targets.rotations[front],
+                              contacts=targets.contacts[front])
+                cand = self._per_frame_start(sub, p[front].copy(), rot[front].copy(), seed.copy(),
+                                             self._workspace(len(front)), RESEED_STEPS)
+                new = self._frame_costs(sub, *cand)
+                closer = np.abs(cand[2] - seed).max(axis=1) < np.abs(q[front] - seed).max(axis=1)
+                take = closer & (new <= costs[front] * (1.0 + RESEED_SLACK))
+                idx = front[take]
                 p[idx], rot[idx], q[idx] = cand[0][take], cand[1][take], cand[2][take]
                 costs[idx] = new[take]
+                front = idx + direction
         return p, rot, q
 
     def _at_limit(self, grad: np.ndarray, q: np.ndarray) -> np.ndarray:

@@ -307,7 +307,7 @@ def test_root_speed_is_measured_at_the_robot_pelvis(walk):
 def test_reseeding_removes_ik_branch_jumps(clip_path, name):
     """Frames solved on their own land on different IK branches, and the coupled solve kept
     those jumps: without re-seeding GR3 on the wave and Apollo and Atlas on the bye moved a joint
-    at 19-26 rad/s (measured); with it at most 5.3-5.8, and keypoint error is no higher."""
+    at 19-26 rad/s (measured); with it at most 5.0-5.9, and keypoint error is no higher."""
     clip = load_motion(clip_path)
     robot = get_robot(name)
     targets = build_targets(clip, robot)
