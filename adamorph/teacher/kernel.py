@@ -220,11 +220,11 @@ def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, j
                     joint_ref, root_body, column_ptr, columns,
                     root_p, root_r, dof, map_ids, points, w_pos, w_rot, target_pos, target_rot,
                     foot_ids, foot_points, planted, ground_w, ground_margin, contact_w, posture_w, posture,
-                    cost, hess, grad, foot_xy, foot_jxy, keypoint_error):
+                    cost, hess, grad, foot_pos, foot_jxy, keypoint_error):
     """Per-frame cost terms (tracking, ground, contact height, posture); build = 1 adds the
     gradient and the feet's xy Jacobians, build = 2 also the frame's normal-matrix block (upper
-    triangle). cost (T,) is overwritten; hess (T,n,n), grad (T,n), foot_jxy (T,4,2,n) are
-    zeroed here when they are built.
+    triangle). cost (T,), foot_pos (T,4,3: world toe/heel points) and keypoint_error (T,) are
+    overwritten; hess (T,n,n), grad (T,n), foot_jxy (T,4,2,n) are zeroed here when they are built.
     """
     frames = root_p.shape[0]
     nb, ndof = parent.shape[0], joint_ref.shape[0]
@@ -295,7 +295,7 @@ def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, j
             for i in range(3):
                 x[i] = bpos[b, i] + brot[b, i, 0] * foot_points[f, 0] + brot[b, i, 1] * foot_points[f, 1] \
                     + brot[b, i, 2] * foot_points[f, 2]
-            foot_xy[t, f, 0], foot_xy[t, f, 1] = x[0], x[1]
+            foot_pos[t, f, 0], foot_pos[t, f, 1], foot_pos[t, f, 2] = x[0], x[1], x[2]
             z = x[2]
             wz = (ground_w if z < 0.0 else 0.0) + (contact_w if planted[t, f] else 0.0)
             total += wz * z * z
@@ -332,7 +332,7 @@ def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, j
 
 
 @numba.njit(cache=True, nogil=True)
-def add_sliding(pairs, planted, weight, foot_xy, foot_jxy, column_ptr, columns, first_foot, hess, grad, next_blocks,
+def add_sliding(pairs, planted, weight, foot_pos, foot_jxy, column_ptr, columns, first_foot, hess, grad, next_blocks,
                 with_hess):
     """Planted-foot sliding xy_c(t+1) - xy_c(t) for each frame pair k in ``pairs`` (both frames
     planted). Adds to hess/grad of both frames (upper triangles) and writes the coupling block
@@ -345,12 +345,12 @@ def add_sliding(pairs, planted, weight, foot_xy, foot_jxy, column_ptr, columns, 
         blk = next_blocks[idx]
         if with_hess:
             blk[:, :] = 0.0
-        for f in range(foot_xy.shape[1]):
+        for f in range(foot_pos.shape[1]):
             if not (planted[t, f] and planted[t + 1, f]):
                 continue
             c0, c1 = column_ptr[first_foot + f], column_ptr[first_foot + f + 1]
             for ax in range(2):
-                r = foot_xy[t + 1, f, ax] - foot_xy[t, f, ax]
+                r = foot_pos[t + 1, f, ax] - foot_pos[t, f, ax]
                 total += weight * r * r
                 a = foot_jxy[t + 1, f, ax]
                 b = foot_jxy[t, f, ax]
@@ -371,13 +371,13 @@ def add_sliding(pairs, planted, weight, foot_xy, foot_jxy, column_ptr, columns, 
 
 
 @numba.njit(cache=True, nogil=True)
-def sliding_cost(planted, weight, foot_xy):
+def sliding_cost(planted, weight, foot_pos):
     total = 0.0
-    for t in range(foot_xy.shape[0] - 1):
-        for f in range(foot_xy.shape[1]):
+    for t in range(foot_pos.shape[0] - 1):
+        for f in range(foot_pos.shape[1]):
             if planted[t, f] and planted[t + 1, f]:
                 for ax in range(2):
-                    r = foot_xy[t + 1, f, ax] - foot_xy[t, f, ax]
+                    r = foot_pos[t + 1, f, ax] - foot_pos[t, f, ax]
                     total += weight * r * r
     return total
 

@@ -83,8 +83,10 @@ class TeacherConfig:
     reseed_jumps: bool = True  # re-solve frames that jumped to another IK branch than their neighbours
     max_steps: int = 20  # Gauss-Newton steps tried (rejected ones included)
     max_factorisations: int = 8  # banded Cholesky factorisations (the expensive part of a step)
+    max_sunk_factorisations: int = 12  # ... and while a foot point is deeper than max_penetration (twice the steps, too)
     fresh_steps: int = 5  # the first steps each get a fresh factorisation ...
     factor_reuse: int = 6  # ... later ones reuse one factor for up to this many extra steps
+    max_penetration: float = 0.004  # metres: a solve does not stop at the tolerance while a toe/heel point is deeper
     tolerance: float = 5e-3  # stop when a step lowers the cost by less than this fraction (1e-2: ~8 % faster, but up to 6 mm ground penetration left on G1)
     initial_damping: float = 1e-3
 
@@ -199,7 +201,7 @@ class TeacherSolver:
     def _workspace(self, frames: int) -> dict[str, np.ndarray]:
         n = self.n
         return {"cost": np.empty(frames), "hess": np.empty((frames, n, n)), "grad": np.empty((frames, n)),
-                "foot_xy": np.empty((frames, 4, 2)), "foot_jxy": np.empty((frames, 4, 2, n)),
+                "foot_pos": np.empty((frames, 4, 3)), "foot_jxy": np.empty((frames, 4, 2, n)),
                 "keypoint_error": np.empty(frames), "next_blocks": np.empty((max(frames - 1, 0), n, n))}
 
     def _frame_terms(self, targets: TeacherTargets, p, rot, q, build: int, work: dict[str, np.ndarray]) -> np.ndarray:
@@ -212,7 +214,7 @@ class TeacherSolver:
             p, rot, q, self.robot.map_body_ids, self.tracked_points, self.w_pos, self.w_rot,
             targets.positions, targets.rotations, self.foot_ids, self.foot_points, planted,
             cfg.ground_weight, cfg.ground_model_margin, cfg.contact_height_weight, cfg.posture_weight, self.posture,
-            work["cost"], work["hess"], work["grad"], work["foot_xy"], work["foot_jxy"], work["keypoint_error"])
+            work["cost"], work["hess"], work["grad"], work["foot_pos"], work["foot_jxy"], work["keypoint_error"])
         return planted
 
     def _evaluate(self, targets: TeacherTargets, p, rot, q, build: int, work: dict[str, np.ndarray] | None = None):
@@ -228,7 +230,7 @@ class TeacherSolver:
         first, second = self._state_differences(targets, p, rot, q)
         cost = float(work["cost"].sum())
         if not build:
-            cost += kernel.sliding_cost(planted, cfg.contact_slide_weight, work["foot_xy"])
+            cost += kernel.sliding_cost(planted, cfg.contact_slide_weight, work["foot_pos"])
             cost += float((self.w_smooth[0] * first**2).sum() + (self.w_smooth[1] * second**2).sum())
             if self.collisions is not None:
                 cost += self.collisions.evaluate(p, rot, q, None, None)
@@ -236,7 +238,7 @@ class TeacherSolver:
         sliding = planted[1:] & planted[:-1]
         work["pairs"] = np.flatnonzero(sliding.any(axis=1)).astype(np.int64)  # pair k couples frames k, k+1
         with_hess = build == HESSIAN
-        cost += kernel.add_sliding(work["pairs"], planted, cfg.contact_slide_weight, work["foot_xy"],
+        cost += kernel.add_sliding(work["pairs"], planted, cfg.contact_slide_weight, work["foot_pos"],
                                    work["foot_jxy"], c.column_ptr, c.columns, len(self.robot.map_body_ids),
                                    work["hess"], work["grad"], work["next_blocks"], with_hess)
         if self.collisions is not None:
@@ -393,9 +395,12 @@ class TeacherSolver:
         cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN, work=work)
         have_hessian, fresh = True, False
         factor, frozen, reuses, factorisations, accepted = None, np.zeros(0, dtype=np.int64), 0, 0, 0
-        for _ in range(cfg.max_steps):
+        sunk = False  # a toe/heel point deeper than max_penetration after the last accepted step
+        for step in range(2 * cfg.max_steps):
+            if step >= cfg.max_steps and not sunk:
+                break
             if factor is None:
-                if factorisations == cfg.max_factorisations:
+                if factorisations >= (cfg.max_sunk_factorisations if sunk else cfg.max_factorisations):
                     break
                 if not have_hessian:
                     cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN, work=work)
@@ -429,7 +434,11 @@ class TeacherSolver:
             improvement = (cost - new_cost) / max(cost, 1e-12)
             p, rot, q = candidate
             accepted += 1
-            if fresh and scale == 1.0 and improvement < cfg.tolerance:
+            # The tolerance is relative to the whole clip's cost, in which one frame's foot
+            # pushed into the ground hardly counts (17.6 mm on one frame of GR1T2's walk was
+            # 0.03 % of it): such a solve goes on, with a few more factorisations allowed.
+            sunk = work["foot_pos"][:, :, 2].min() < -cfg.max_penetration
+            if fresh and scale == 1.0 and improvement < cfg.tolerance and not sunk:
                 cost = new_cost
                 break
             # A chord method: far from the optimum (the first fresh_steps) every step gets a
