@@ -10,7 +10,7 @@ from adamorph.motion.features import compute_features
 from adamorph.motion.joint_maps import JointMapError, load_joint_map, select_joint_map
 from adamorph.motion.load import LoadOptions, load_motion
 from adamorph.motion.skeleton import JOINT_INDEX, load_embedded_body_model
-from tests.conftest import BYE, RUN, WALK, WALK_NORMAL, WAVE
+from tests.conftest import BYE, RAISE_HANDS, RUN, WALK, WALK_NORMAL, WAVE
 
 
 def features_of(clip):
@@ -78,6 +78,23 @@ def test_standing_pose_is_near_smpl_rest_except_arms():
     for side in ("left", "right"):
         arm = clip.local_rotations[0, JOINT_INDEX[f"{side}_collar"] - 1] @ clip.local_rotations[0, JOINT_INDEX[f"{side}_shoulder"] - 1]
         assert 55 < np.degrees(geo.geodesic_angle(np.eye(3), arm)) < 100, side
+
+
+def _thigh_twist_deg(clip, side: str) -> float:
+    """Median twist (deg) of a hip's local rotation about the thigh's rest direction (SMPL -y)."""
+    quat_xyzw = geo.matrix_to_quat_wxyz(clip.local_rotations[:, JOINT_INDEX[f"{side}_hip"] - 1])[:, [1, 2, 3, 0]]
+    twist = 2 * np.arctan2(-quat_xyzw[:, 1], quat_xyzw[:, 3])
+    return float(np.degrees(np.median((twist + np.pi) % (2 * np.pi) - np.pi)))
+
+
+@pytest.mark.parametrize("path", [WALK, WALK_NORMAL, RUN, WAVE, RAISE_HANDS])
+def test_bandai_thighs_twist_as_mirror_images(path):
+    """The joint map's reference (one actor's standing frame) had the right thigh turned ~25 deg:
+    over 61 clips of both datasets the right hip's twist median was 28.6 deg and the left's -3.5,
+    while the feet point symmetrically (toes out 8-9 deg each). On these clips the left + right
+    twist was 18-30 deg before the correction and is 0-8 now."""
+    clip = load_motion(path)
+    assert abs(_thigh_twist_deg(clip, "left") + _thigh_twist_deg(clip, "right")) < 12.0
 
 
 def test_betas_and_stature_are_estimated(walk_clip):

@@ -319,3 +319,19 @@ def test_reseeding_removes_ik_branch_jumps(clip_path, name):
     assert speeds[False] > 15.0, speeds  # the jump this test is about
     assert speeds[True] < 8.0, speeds
     assert errors[True] < errors[False] + 1e-3
+
+
+def test_solve_goes_on_while_a_foot_is_in_the_ground(walk):
+    """The stopping tolerance is relative to the whole clip's cost, in which one frame's toe
+    17.6 mm deep in the ground (GR1T2's walk, measured) is 0.03 %: the solve stopped there.
+    It now goes on (up to max_sunk_factorisations) while a point is deeper than 4 mm."""
+    from adamorph.metrics import foot_points_world
+
+    robot = get_robot("fourier_gr1t2")
+    targets = build_targets(walk, robot)
+    depth = {}
+    for guard in (False, True):
+        config = TeacherConfig(max_penetration=0.004 if guard else np.inf)
+        depth[guard] = -foot_points_world(robot, TeacherSolver(robot, config).solve(targets))[..., 2].min()
+    assert depth[False] > 0.010, depth  # the stop this test is about
+    assert depth[True] < 0.004, depth
