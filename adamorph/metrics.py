@@ -95,6 +95,14 @@ def foot_points_world(robot: Robot, traj: RobotTrajectory) -> np.ndarray:
     return pos[:, ids] + np.einsum("tkij,kj->tki", rot[:, ids], robot.foot_points.reshape(4, 3))
 
 
+def foot_roll_deg(robot: Robot, traj: RobotTrajectory) -> np.ndarray:
+    """(T, 2) roll (deg) of each sole about its heel-toe axis: the elevation of its left axis
+    (``Robot.sole_frames``) above the horizontal; 0 when the foot could stand flat on it."""
+    _, rot = robot.fk(traj.root_pos, traj.root_quat_wxyz, traj.dof_pos, all_bodies=True)
+    left = np.einsum("tkij,kj->tki", rot[:, robot.foot_body_ids], robot.sole_frames[:, :, 1])
+    return np.degrees(np.arcsin(np.clip(left[..., 2], -1.0, 1.0)))
+
+
 def _deep_contact_pairs(robot: Robot, data: mujoco.MjData, qpos: np.ndarray) -> set[tuple[int, int]]:
     model = robot.model
     data.qpos[:] = qpos
@@ -172,6 +180,9 @@ def evaluate(clip: HumanClip, robot: Robot, traj: RobotTrajectory, contacts: np.
         out["foot_skate_mps"] = float(slide[both].mean()) if both.any() else 0.0
         lowest = feet[..., 2].reshape(-1, 2, 2).min(axis=2)  # per foot
         out["planted_height_mm"] = float(np.abs(lowest[contacts]).mean() * 1000) if contacts.any() else 0.0
+        # Toe and heel points lie on the sole's centre line, so a foot rolled onto one edge
+        # passes the two figures above: the roll of the planted sole catches it.
+        out["planted_roll_deg"] = float(np.median(np.abs(foot_roll_deg(robot, traj))[contacts])) if contacts.any() else 0.0
     if traj.num_frames >= 4:
         jerk = np.diff(traj.dof_pos, n=3, axis=0) * fps**3
         out["jerk_p95_radps3"] = float(np.percentile(np.abs(jerk).mean(axis=1), 95))

@@ -73,6 +73,19 @@ class Robot:
             q[self.joint_names.index(joint)] = value
         return q
 
+    @cached_property
+    def sole_frames(self) -> np.ndarray:
+        """(2, 3, 3) [left, right] sole axes in each foot body's frame, as columns: forward (heel
+        -> toe), left, and the sole normal (world up in the default posture, in which the robot
+        stands with its feet flat)."""
+        fk = forward_kinematics_full(self.tree, np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0, 0.0]]),
+                                     self.default_dof_pos[None])
+        normal = np.einsum("kji,j->ki", fk.body_rot[0, self.foot_body_ids], np.array([0.0, 0.0, 1.0]))
+        forward = self.foot_points[:, 0] - self.foot_points[:, 1]
+        forward -= np.sum(forward * normal, axis=1, keepdims=True) * normal
+        forward /= np.linalg.norm(forward, axis=1, keepdims=True)
+        return np.stack([forward, np.cross(normal, forward), normal], axis=-1)
+
     def fk(
         self, root_pos: np.ndarray, root_quat_wxyz: np.ndarray, dof_pos: np.ndarray, all_bodies: bool = False
     ) -> tuple[np.ndarray, np.ndarray]:

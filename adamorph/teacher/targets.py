@@ -26,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from adamorph import geometry as geo
 from adamorph.motion.clip import HumanClip
@@ -38,6 +39,7 @@ SEGMENT_OF_JOINT = {
     **{j: "arms" for j in SMPL_BODY_JOINTS if any(k in j for k in ("shoulder", "elbow", "wrist"))},
 }
 TWIST_FREE_JOINTS = ("left_elbow", "right_elbow")  # orientation target without the twist about the bone
+FLAT_FOOT_SIGMA_S = 2.0 / 30.0  # low-pass of the contact mask that blends planted feet to a level roll
 NEUTRAL_STATURE_M = 1.721  # embedded SMPL-X neutral body at beta = 0 (skeleton.load_embedded_body_model)
 
 
@@ -107,6 +109,25 @@ def widen_shoulders(clip: HumanClip, scaled: np.ndarray, global_rot: np.ndarray,
         scaled[:, list(ARM_JOINTS[side])] += shift[:, None]
 
 
+def level_planted_feet(rotations: np.ndarray, robot: Robot, contacts: np.ndarray, fps: float) -> None:
+    """Turn the orientation targets of the robot's foot bodies (in place) about the sole's
+    heel-toe axis so that the sole's left axis is horizontal while the human foot is planted.
+
+    The human ankle frame rolls with the foot's arch and the capture's marker fit (Bandai: the
+    right ankle sits ~7 deg rolled when standing, the left ~3 deg), and nothing else in the
+    problem holds the roll: the toe and heel points lie on the sole's centre line. Robots then
+    stood on one edge of the sole (5-13 deg on the shipped walk). Only the roll is levelled: the
+    toe and heel contact terms already set the pitch. The blend follows the contact mask
+    low-passed with FLAT_FOOT_SIGMA_S, so heel strike and toe-off stay smooth."""
+    for side in range(2):
+        blend = np.clip(gaussian_filter1d(contacts[:, side].astype(float), FLAT_FOOT_SIGMA_S * fps, mode="nearest"), 0, 1)
+        forward_b, left_b, normal_b = robot.sole_frames[side].T
+        for m in np.flatnonzero(robot.map_body_ids == robot.foot_body_ids[side]):
+            forward, left, normal = rotations[:, m] @ forward_b, rotations[:, m] @ left_b, rotations[:, m] @ normal_b
+            roll = np.arctan2(-left[:, 2], normal[:, 2])  # about forward: left' = cos(a) left + sin(a) normal
+            rotations[:, m] = geo.axis_angle_to_matrix(forward * (roll * blend)[:, None]) @ rotations[:, m]
+
+
 def build_targets(clip: HumanClip, robot: Robot) -> TeacherTargets:
     global_rot, global_pos = clip.global_joints()
     scales = segment_scales(clip, robot)
@@ -120,9 +141,11 @@ def build_targets(clip: HumanClip, robot: Robot) -> TeacherTargets:
     scaled[..., 2] += robot_ankle_height(robot) - np.percentile(planted, 5)
     smpl_ids = [JOINT_INDEX[j] for j in robot.mapped_smpl_joints]
     offsets = geo.quat_wxyz_to_matrix(robot.rest_offsets_wxyz)  # (M, 3, 3)
+    rotations = orientation_targets(clip, global_rot)[:, smpl_ids] @ offsets
+    level_planted_feet(rotations, robot, contacts, clip.fps)
     return TeacherTargets(
         positions=scaled[:, smpl_ids],
-        rotations=orientation_targets(clip, global_rot)[:, smpl_ids] @ offsets,
+        rotations=rotations,
         contacts=contacts,
         human_positions=scaled,
         segment_scale=scales,

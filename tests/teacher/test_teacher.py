@@ -12,7 +12,7 @@ from adamorph.teacher import TeacherSolver, build_targets, retarget_with_teacher
 from adamorph.robots.kinematics import jacobians
 from adamorph.teacher import kernel
 from adamorph.teacher.solver import HESSIAN, SELF_COLLISION_WEIGHT, TeacherConfig, _Banded
-from tests.conftest import BYE, RAISE_HANDS, RUN, WALK_NORMAL, WAVE
+from tests.conftest import BYE, RAISE_HANDS, RUN, WALK, WALK_NORMAL, WAVE
 
 
 @pytest.mark.parametrize("frames", [1, 2, 3, 6])
@@ -321,17 +321,58 @@ def test_reseeding_removes_ik_branch_jumps(clip_path, name):
     assert errors[True] < errors[False] + 1e-3
 
 
-def test_solve_goes_on_while_a_foot_is_in_the_ground(walk):
+def test_solve_goes_on_while_a_foot_is_in_the_ground():
     """The stopping tolerance is relative to the whole clip's cost, in which one frame's toe
     17.6 mm deep in the ground (GR1T2's walk, measured) is 0.03 %: the solve stopped there.
-    It now goes on (up to max_sunk_factorisations) while a point is deeper than 4 mm."""
+    It now goes on (up to max_sunk_factorisations) while a point is deeper than 4 mm. H1 on the
+    proud walk: 12.6 mm without the rule, 1.1 mm with it (measured)."""
     from adamorph.metrics import foot_points_world
 
-    robot = get_robot("fourier_gr1t2")
-    targets = build_targets(walk, robot)
+    robot = get_robot("unitree_h1")
+    targets = build_targets(load_motion(WALK), robot)
     depth = {}
     for guard in (False, True):
         config = TeacherConfig(max_penetration=0.004 if guard else np.inf)
         depth[guard] = -foot_points_world(robot, TeacherSolver(robot, config).solve(targets))[..., 2].min()
     assert depth[False] > 0.010, depth  # the stop this test is about
     assert depth[True] < 0.004, depth
+
+
+@pytest.mark.parametrize("name", ["unitree_g1", "booster_t1", "fourier_gr2", "apptronik_apollo", "atlas"])
+def test_foot_roll_metric_is_the_sole_roll(name):
+    """0 in the default posture (feet flat); a root rolled about the heel-toe axis by 10 deg
+    rolls both soles by 10 deg (signed by the sole's left axis)."""
+    from adamorph.metrics import foot_roll_deg
+    from adamorph.robots.trajectory import RobotTrajectory
+
+    robot = get_robot(name)
+    forward = robot.sole_frames[0][:, 0]
+    _, rot = robot.fk(np.zeros((1, 3)), np.array([[1.0, 0, 0, 0]]), robot.default_dof_pos[None], all_bodies=True)
+    axis = rot[0, robot.foot_body_ids[0]] @ forward  # the left sole's heel-toe axis in the world
+    tilt = geo.axis_angle_to_matrix(np.radians(10.0) * axis)
+    quats = geo.matrix_to_quat_wxyz(np.stack([np.eye(3), tilt]))
+    traj = RobotTrajectory(robot=name, fps=30.0, root_pos=np.zeros((2, 3)), root_quat_wxyz=quats,
+                           dof_pos=np.tile(robot.default_dof_pos, (2, 1)), joint_names=robot.joint_names,
+                           joint_range=robot.joint_ranges, keypoint_error_m=np.zeros(2), source="test")
+    roll = foot_roll_deg(robot, traj)
+    np.testing.assert_allclose(roll[0], 0.0, atol=1e-6)
+    np.testing.assert_allclose(np.abs(roll[1, 0]), 10.0, atol=1e-6)
+
+
+def test_planted_feet_stand_level(walk, monkeypatch):
+    """The human ankle frame rolls (Bandai's right ankle ~7 deg when standing) and the toe/heel
+    points, on the sole's centre line, do not hold the roll: robots stood on one edge of the sole
+    (median |roll| while planted 3.9-6.6 deg on this walk, measured). The foot targets are now
+    levelled about the heel-toe axis while planted."""
+    from adamorph.teacher import targets as targets_module
+
+    robot = get_robot("unitree_g1")
+    rolls = {}
+    for level in (True, False):
+        if not level:
+            monkeypatch.setattr(targets_module, "level_planted_feet", lambda *args: None)
+        targets = targets_module.build_targets(walk, robot)
+        traj = TeacherSolver(robot).solve(targets)
+        rolls[level] = evaluate(walk, robot, traj, targets.contacts, check_self_collision=False)["planted_roll_deg"]
+    assert rolls[False] > 3.0, rolls
+    assert rolls[True] < 2.0, rolls
