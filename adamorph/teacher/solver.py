@@ -322,9 +322,8 @@ class TeacherSolver:
                 front = np.unique(front[(front >= 0) & (front < frames)])
                 if not len(front):
                     break
-                seed = q[front - direction]
                 # Only frames that still jump from the (re-solved) frame before them.
-                front = front[np.abs(q[front] - seed).max(axis=1) > limit]
+                front = front[np.abs(q[front] - q[front - direction]).max(axis=1) > limit]
                 if not len(front):
                     break
                 seed = q[front - direction]

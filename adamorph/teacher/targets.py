@@ -116,11 +116,11 @@ def level_planted_feet(rotations: np.ndarray, robot: Robot, contacts: np.ndarray
     The human ankle frame rolls with the foot's arch and the capture's marker fit (Bandai: the
     right ankle sits ~7 deg rolled when standing, the left ~3 deg), and nothing else in the
     problem holds the roll: the toe and heel points lie on the sole's centre line. Robots then
-    stood on one edge of the sole (5-13 deg on the shipped walk). Only the roll is levelled: the
+    stood on one edge of the sole (median 3.9-6.6 deg while planted on the shipped walk). Only the roll is levelled: the
     toe and heel contact terms already set the pitch. The blend follows the contact mask
     low-passed with FLAT_FOOT_SIGMA_S, so heel strike and toe-off stay smooth."""
     for side in range(2):
-        blend = np.clip(gaussian_filter1d(contacts[:, side].astype(float), FLAT_FOOT_SIGMA_S * fps, mode="nearest"), 0, 1)
+        blend = gaussian_filter1d(contacts[:, side].astype(float), FLAT_FOOT_SIGMA_S * fps, mode="nearest")  # in [0, 1]
         forward_b, left_b, normal_b = robot.sole_frames[side].T
         for m in np.flatnonzero(robot.map_body_ids == robot.foot_body_ids[side]):
             forward, left, normal = rotations[:, m] @ forward_b, rotations[:, m] @ left_b, rotations[:, m] @ normal_b
