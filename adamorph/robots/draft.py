@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 
 from adamorph.motion.skeleton import JOINT_INDEX, SMPL_BODY_JOINTS, load_embedded_body_model
-from adamorph.robots.measure import arm_alignment, facing_frame, foot_contacts, rest_offset, zero_pose
+from adamorph.robots.measure import ARM_SEGMENTS, arm_rest_offset, facing_frame, foot_contacts, rest_offset, zero_pose
 from adamorph.robots.spec import AssetSpec
 from adamorph.robots.tree import tree_from_model
 
@@ -27,11 +27,6 @@ DEFAULT_WEIGHTS: dict[str, tuple[float, float]] = {
     "left_shoulder": (0.5, 0.1), "right_shoulder": (0.5, 0.1), "left_elbow": (1.0, 0.1),
     "right_elbow": (1.0, 0.1), "left_wrist": (1.0, 0.3), "right_wrist": (1.0, 0.3),
 }  # fmt: skip
-ARM_SEGMENTS = {  # mapped body -> SMPL segment that gives its T-pose direction
-    "shoulder": ("shoulder", "elbow"), "elbow": ("elbow", "wrist"), "wrist": ("elbow", "wrist"),
-}  # fmt: skip
-
-
 def _length(points: dict[str, np.ndarray], chain: tuple[str, ...]) -> float | None:
     if not all(c in points for c in chain):
         return None
@@ -83,6 +78,8 @@ def draft_robot_toml(
         raise ValueError(f"{name}: bodies not in model: {', '.join(missing)}")
     pos, rot = zero_pose(tree)
     points = {j: pos[tree.body_id(b)] for j, b in body_map.items()}
+    dof_ids = [model.joint(n).id for n in tree.joint_names]
+    ranges = np.where(model.jnt_limited[dof_ids].astype(bool)[:, None], model.jnt_range[dof_ids], [-np.inf, np.inf])
     if "left_hip" in points and "right_hip" in points:
         facing = facing_frame(points["left_hip"], points["right_hip"])
     else:
@@ -119,14 +116,14 @@ def draft_robot_toml(
         if joint not in body_map:
             continue
         bid = tree.body_id(body_map[joint])
-        align = None
-        part = joint.split("_", 1)[-1]
-        if part in ARM_SEGMENTS and joint.startswith(("left_", "right_")):
-            side = joint.split("_")[0]
-            a, b = (f"{side}_{p}" for p in ARM_SEGMENTS[part])
-            if a in points and b in points:
-                target = left if side == "left" else -left
-                align = arm_alignment(points[a], points[b], target)
+        side, _, part = joint.partition("_")
+        offset = None
+        if part in ARM_SEGMENTS and side in ("left", "right"):
+            arm = {p: (tree.body_id(body_map[f"{side}_{p}"]), np.zeros(3))
+                   for p in ("shoulder", "elbow", "wrist") if f"{side}_{p}" in body_map}
+            offset = arm_rest_offset(tree, ranges, facing, side, part, arm)
+        if offset is None:
+            offset = rest_offset(rot[bid], facing)
         pw, ow = DEFAULT_WEIGHTS[joint]
         lines += [
             "",
@@ -134,6 +131,6 @@ def draft_robot_toml(
             f"body = {json.dumps(body_map[joint])}",
             f"position_weight = {pw}",
             f"orientation_weight = {ow}",
-            f"rest_offset_wxyz = {_fmt(rest_offset(rot[bid], facing, align))}",
+            f"rest_offset_wxyz = {_fmt(offset)}",
         ]
     return "\n".join(lines) + "\n"

@@ -97,6 +97,39 @@ def test_bandai_thighs_twist_as_mirror_images(path):
     assert abs(_thigh_twist_deg(clip, "left") + _thigh_twist_deg(clip, "right")) < 12.0
 
 
+def _elbow_flexion_direction_deg(clip, side: str) -> float:
+    """Direction (deg from SMPL's y) in which the elbow's local rotation vectors vary: the axis
+    its flexion turns about, seen in the plane across the forearm (its twist left out)."""
+    vectors = geo.matrix_to_axis_angle(clip.local_rotations[:, JOINT_INDEX[f"{side}_elbow"] - 1])[:, 1:]
+    vectors = vectors - vectors.mean(axis=0)
+    _, axes = np.linalg.eigh(vectors.T @ vectors)
+    angle = np.degrees(np.arctan2(axes[1, -1], axes[0, -1]))
+    return float((angle + 90.0) % 180.0 - 90.0)
+
+
+@pytest.mark.parametrize("path", [WALK_NORMAL, RUN])
+def test_bandai_elbows_flex_about_smpl_vertical(path):
+    """SMPL's T-pose has the elbow crease forward, so an elbow flexes about its local y. The
+    reference pose's upper arms were turned in (the actor stood relaxed): the flexion axis lay
+    22-40 deg off y on these clips (left more than right), so every robot's upper arm was asked
+    for a twist its elbow then had to undo. Now within 5 deg."""
+    clip = load_motion(path)
+    for side in ("left", "right"):
+        assert abs(_elbow_flexion_direction_deg(clip, side)) < 10.0, side
+
+
+@pytest.mark.parametrize("path", [WALK_NORMAL, RUN, WAVE, RAISE_HANDS])
+def test_uncaptured_bandai_hands_follow_the_forearm(path):
+    """503 of 507 sampled Bandai files hold the hand's twist channel constant (5.3 / 5.4 deg): the
+    hands were not captured. The reference took 45.3 / 35.8 deg from a take that captured them,
+    so these wrists carried a constant -38 / -27 deg twist; now their median is within 3 deg."""
+    clip = load_motion(path)
+    for side in ("left", "right"):
+        quat = geo.matrix_to_quat_wxyz(clip.local_rotations[:, JOINT_INDEX[f"{side}_wrist"] - 1])
+        twist = np.degrees(np.median(2 * np.arctan2(quat[:, 1], quat[:, 0])))  # about the forearm (x)
+        assert abs(twist) < 8.0, (side, twist)
+
+
 def test_betas_and_stature_are_estimated(walk_clip):
     assert np.abs(walk_clip.betas).max() < 3.0
     assert 1.5 < walk_clip.stature_m < 1.8  # the actor is roughly 1.6 m

@@ -8,6 +8,7 @@ import numpy as np
 
 from adamorph.motion.skeleton import SMPL_BODY_JOINTS
 from adamorph.robots.registry import load_registry, registry_hash
+from tests.robots.conftest import elbow_flexion_at_tpose
 
 EXPECTED_DOF = {
     "unitree_g1": 29, "unitree_g1_with_hands": 43, "unitree_h1": 19, "booster_t1": 23,
@@ -51,6 +52,24 @@ def test_feet_and_offsets(robot):
     q = robot.rest_offsets_wxyz
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-5)
     assert all(0.2 < s < 2.0 for s in robot.spec.scale.values())
+
+
+def test_arm_rest_offsets_flex_the_elbow_forward(robot):
+    """SMPL's T-pose has the palms down and the elbow crease forward, so a human elbow flexes
+    the forearm forward; the robot's rest offsets must describe the same T-pose, or every arm
+    target asks for a twisted arm (G1's forearm and hand offsets were 87 deg off, Atlas's 90)."""
+    if not {"left_elbow", "left_wrist"} <= set(robot.mapped_smpl_joints):
+        return  # legs only (Berkeley) or no hand link mapped (OP3): no forearm offset to check
+    for side in ("left", "right"):
+        swing = elbow_flexion_at_tpose(robot, side)
+        if robot.name == "booster_t1":
+            # Its tracked wrist point sits 3 cm from the Elbow_Yaw axis, and Elbow_Pitch twists the
+            # T-posed arm, so no joint flexes it; its offsets come from the zero pose (arms out).
+            assert swing is None
+            continue
+        assert swing is not None, (robot.name, side)
+        angle = np.degrees(np.arccos(np.clip(swing[0] / np.linalg.norm(swing), -1, 1)))
+        assert angle < 20.0, (robot.name, side, angle)
 
 
 def test_registry_hash_is_stable_and_content_sensitive(tmp_path):

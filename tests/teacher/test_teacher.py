@@ -269,11 +269,12 @@ def test_shoulder_half_width_moves_the_arm_targets(walk):
 def test_root_follows_the_human_root_speed_on_a_near_still_take():
     """Waving in place: the human pelvis moves ~2 cm/s, so the root-speed PCC measures whether
     the robot root keeps the human's small sways. Without the root velocity term (weight 0) the
-    root drifted wherever the arms pulled it: TALOS scored 0.60, GR3 0.82 (measured, with
-    re-seeding; 0.56 and 0.28 without); with the default weight 0.89 and 0.91, and the keypoint
-    error is unchanged."""
+    root drifted wherever the arms pulled it: TALOS scored 0.47, GR3 0.82; with the default
+    weight 0.62 and 0.91, and the keypoint error is unchanged. (TALOS scored 0.89 before the
+    Bandai upper arms were untwisted: its hanging left arm now turns in by 40 deg, as a relaxed
+    human arm does, and the waving arm sways its torso more.)"""
     clip = load_motion(WAVE)
-    for name, floor, gain in (("pal_talos", 0.8, 0.2), ("fourier_gr3", 0.85, 0.05)):
+    for name, floor, gain in (("pal_talos", 0.55, 0.1), ("fourier_gr3", 0.85, 0.05)):
         robot = get_robot(name)
         targets = build_targets(clip, robot)
         scores = {}
@@ -303,11 +304,13 @@ def test_root_speed_is_measured_at_the_robot_pelvis(walk):
     np.testing.assert_allclose(consistency_signals(walk, robot, traj)["root_speed"][1], speed(pelvis, traj.fps))
 
 
-@pytest.mark.parametrize(("clip_path", "name"), [(WAVE, "fourier_gr3"), (BYE, "apptronik_apollo"), (BYE, "atlas")])
+@pytest.mark.parametrize(("clip_path", "name"), [(WAVE, "fourier_gr3"), (BYE, "pal_talos"), (WALK, "atlas")])
 def test_reseeding_removes_ik_branch_jumps(clip_path, name):
     """Frames solved on their own land on different IK branches, and the coupled solve kept
-    those jumps: without re-seeding GR3 on the wave and Apollo and Atlas on the bye moved a joint
-    at 19-26 rad/s (measured); with it at most 5.0-5.9, and keypoint error is no higher."""
+    those jumps: without re-seeding GR3 on the wave, TALOS on the bye and Atlas on the proud walk
+    moved a joint at 17.7-20.6 rad/s (measured); with it at most 5.9-7.5, and keypoint error is
+    no higher. (Apollo's and Atlas's jumps on the bye went with the arm rest offsets that asked
+    for a twisted forearm.)"""
     clip = load_motion(clip_path)
     robot = get_robot(name)
     targets = build_targets(clip, robot)
