@@ -118,6 +118,19 @@ def test_bandai_elbows_flex_about_smpl_vertical(path):
         assert abs(_elbow_flexion_direction_deg(clip, side)) < 10.0, side
 
 
+@pytest.mark.parametrize("path", [WALK_NORMAL, RUN])
+def test_bandai_knees_flex_about_smpl_lateral_axis(path):
+    """A knee flexes about SMPL's x (lateral). With the reference pose's thigh twist the axis lay
+    8.3-10.0 deg off x on these clips (mirror images left and right); now within 2.5 deg."""
+    clip = load_motion(path)
+    for side in ("left", "right"):
+        vectors = geo.matrix_to_axis_angle(clip.local_rotations[:, JOINT_INDEX[f"{side}_knee"] - 1])[:, [0, 2]]
+        vectors = vectors - vectors.mean(axis=0)
+        _, axes = np.linalg.eigh(vectors.T @ vectors)
+        angle = (np.degrees(np.arctan2(axes[1, -1], axes[0, -1])) + 90.0) % 180.0 - 90.0
+        assert abs(angle) < 4.0, (side, angle)
+
+
 @pytest.mark.parametrize("path", [WALK_NORMAL, RUN, WAVE, RAISE_HANDS])
 def test_uncaptured_bandai_hands_follow_the_forearm(path):
     """503 of 507 sampled Bandai files hold the hand's twist channel constant (5.3 / 5.4 deg): the
