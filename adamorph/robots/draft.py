@@ -27,6 +27,8 @@ DEFAULT_WEIGHTS: dict[str, tuple[float, float]] = {
     "left_shoulder": (0.5, 0.1), "right_shoulder": (0.5, 0.1), "left_elbow": (1.0, 0.1),
     "right_elbow": (1.0, 0.1), "left_wrist": (1.0, 0.3), "right_wrist": (1.0, 0.3),
 }  # fmt: skip
+
+
 def _length(points: dict[str, np.ndarray], chain: tuple[str, ...]) -> float | None:
     if not all(c in points for c in chain):
         return None
