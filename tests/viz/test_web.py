@@ -27,7 +27,7 @@ CHROME_FLAGS = ("--headless=new", "--no-sandbox", "--enable-unsafe-swiftshader",
                 "--no-first-run", "--disable-dev-shm-usage", "--window-size=1280,800")
 SERVE = ("import sys; from adamorph_cli.main import cli; from adamorph_cli.view_cmd import view\n"
          "'view' in cli.commands or cli.add_command(view)\ncli(sys.argv[1:])")
-TIMEOUT_S = 120
+TIMEOUT_S = 240  # generous: slow CI machines have needed ~100 s before the first full frame
 
 
 def _free_port() -> int:
@@ -58,7 +58,22 @@ def _analyse(png: bytes) -> tuple[int, int]:
     return int(human.sum()), int((differs & ~human).sum())
 
 
-@pytest.mark.slow  # ~33 s on 2 cores, nearly all of it Chromium compiling the viewer's wasm under SwiftShader
+def _screenshot(browser) -> bytes | None:
+    """A screenshot, or None while the renderer is too busy to answer.
+
+    On a slow CI machine Chromium's renderer can stay inside the viewer's wasm start-up (compiled
+    under SwiftShader) for longer than chromedriver's fixed 10 s renderer timeout; that is a busy
+    page, not a failure, so the caller polls again until its own deadline.
+    """
+    from selenium.common.exceptions import TimeoutException
+
+    try:
+        return browser.get_screenshot_as_png()
+    except TimeoutException:
+        return None
+
+
+@pytest.mark.slow  # 33-100 s on 2 cores, nearly all of it Chromium compiling the viewer's wasm under SwiftShader
 def test_view_web_in_headless_chromium(viz_files: VizFiles, tmp_path: Path) -> None:
     chromium, driver = _find("chromium", "chromium-browser", "google-chrome"), _find("chromedriver")
     if not chromium or not driver:
@@ -96,11 +111,14 @@ def test_view_web_in_headless_chromium(viz_files: VizFiles, tmp_path: Path) -> N
         deadline = time.monotonic() + TIMEOUT_S
         while time.monotonic() < deadline:
             time.sleep(2.0)
-            png = browser.get_screenshot_as_png()
+            shot = _screenshot(browser)
+            if shot is None:
+                continue
+            png = shot
             human, robot = _analyse(png)
             if human > 200 and robot > 5000:
                 time.sleep(1.0)  # let the rest of the meshes land before the artifact shot
-                png = browser.get_screenshot_as_png()
+                png = _screenshot(browser) or png
                 break
         ARTIFACT.parent.mkdir(parents=True, exist_ok=True)
         ARTIFACT.write_bytes(png)
