@@ -17,9 +17,9 @@ otherwise pulled the root around (the paper's root-speed PCC); it has the veloci
 sparsity, so it only adds to that band's weights. Joint limits are hard bounds: every step is
 projected into [q_min, q_max]. The per-frame terms and the sliding blocks run in compiled
 kernels (``kernel.py``). Smoothness and foot sliding couple neighbouring frames, so the
-Gauss-Newton matrix is block-banded with half-band 2n; it is written straight into LAPACK banded
-storage and factorised by banded Cholesky (``dpbtrf``) in O(T n^3) instead of a dense O((T n)^3)
-solve. A few frame-by-frame steps come first (a dense n x n solve per frame, cheap) and late
+Gauss-Newton matrix is block-pentadiagonal (frame blocks; the blocks two frames apart are
+diagonal); it is written straight into frame-block storage and factorised by block elimination
+(``kernel.factor_blocks``) in O(T n^3) instead of a dense O((T n)^3) solve. A few frame-by-frame steps come first (a dense n x n solve per frame, cheap) and late
 steps reuse a factorisation (chord steps): the schedule is in ``_solve``; between the
 frame-by-frame start and the coupled solve, frames that jumped to another IK branch than their
 neighbours are re-solved frame by frame from the neighbours' joints (``_reseed_jumps``). The
@@ -34,7 +34,6 @@ import functools
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.linalg import lapack
 from threadpoolctl import ThreadpoolController
 
 from adamorph import geometry as geo
@@ -111,20 +110,26 @@ def warm_up(robot: Robot) -> None:
     TeacherSolver(robot).solve(targets)
 
 
-class _Banded:
-    """Upper banded storage of the (T n x T n) normal matrix, half-band u = 2 n.
+class _BlockSystem:
+    """The (T m x T m) normal matrix as frame blocks (``kernel.fill_blocks``): diag (T, m, m),
+    near (T-1, m, m) = A[t, t+1], far (T-2, m) = diag of A[t, t+2]. ``kernel.factor_blocks``
+    factorises it in place, and ``kernel.solve_blocks`` solves with the factor."""
 
-    LAPACK keeps A[i, j] (i <= j) at ab[u + i - j, j]; ``kernel.fill_banded`` writes the
-    per-frame blocks, the frame-pair (sliding) blocks and the smoothness bands there.
-    """
+    def __init__(self, frames: int, m: int, previous: "_BlockSystem | None" = None):
+        # One set of buffers per solve, rebuilt and factorised in place (a fresh 5-10 MB
+        # array per step cost ~1 ms in page faults).
+        if previous is not None and previous.diag.shape == (frames, m, m):
+            self.diag, self.near, self.far = previous.diag, previous.near, previous.far
+        else:
+            self.diag = np.empty((frames, m, m))
+            self.near = np.empty((max(frames - 1, 0), m, m))
+            self.far = np.empty((max(frames - 2, 0), m))
 
-    def __init__(self, frames: int, n: int, ab: np.ndarray | None = None):
-        self.frames, self.n, self.u = frames, n, 2 * n
-        # Column-major, as LAPACK stores it: no transposed copy inside the factorisation, and
-        # the per-frame blocks are written down contiguous columns. One buffer per solve,
-        # factorised in place (a fresh 5-10 MB array per step cost ~1 ms in page faults).
-        shape = (self.u + 1, frames * n)
-        self.ab = ab if ab is not None and ab.shape == shape else np.zeros(shape, order="F")
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """x with A x = rhs, rhs (T, m) (after ``factorise``)."""
+        x = np.ascontiguousarray(rhs, dtype=float).copy()
+        kernel.solve_blocks(self.diag, self.near, self.far, x)
+        return x
 
 
 def _smoothness_gradient(weights: tuple[np.ndarray, np.ndarray], first: np.ndarray, second: np.ndarray,
@@ -247,14 +252,14 @@ class TeacherSolver:
         cost += _smoothness_gradient(self.w_smooth, first, second, grad)
         return cost, grad
 
-    def _assemble(self, work: dict[str, np.ndarray]) -> _Banded:
-        """The banded Gauss-Newton matrix from the blocks of the last build (``_evaluate``)."""
-        frames = len(work["cost"])
-        system = _Banded(frames, len(self.solved), work.get("ab"))
-        work["ab"] = system.ab
+    def _assemble(self, work: dict[str, np.ndarray]) -> _BlockSystem:
+        """The block Gauss-Newton matrix from the blocks of the last build (``_evaluate``)."""
+        system = _BlockSystem(len(work["cost"]), len(self.solved), work.get("system"))
+        work["system"] = system
         pairs = work["pairs"]
-        kernel.fill_banded(work["hess"], pairs, work["next_blocks"][: len(pairs)], self.solved,
-                           self.w_smooth[0][self.solved], self.w_smooth[1][self.solved], system.ab, system.u)
+        kernel.fill_blocks(work["hess"], pairs, work["next_blocks"][: len(pairs)], self.solved,
+                           self.w_smooth[0][self.solved], self.w_smooth[1][self.solved],
+                           system.diag, system.near, system.far)
         return system
 
     def tracked_positions(self, p: np.ndarray, rot: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -348,7 +353,7 @@ class TeacherSolver:
         return held
 
     def _factorise(self, work: dict[str, np.ndarray], grad: np.ndarray, q: np.ndarray, damping: float):
-        """Banded Cholesky factor of the damped Gauss-Newton matrix, and the frozen unknowns.
+        """Block factor of the damped Gauss-Newton matrix, and the frozen unknowns.
 
         Projected Newton: joints at a limit whose descent direction points outward are held
         fixed (clipping them after a free step makes the step worse than the model predicts,
@@ -356,16 +361,16 @@ class TeacherSolver:
         """
         frozen = self._at_limit(grad, q)[:, self.solved]
         frozen = np.flatnonzero(frozen).astype(np.int64)  # flat indices into the solved unknowns
-        floor = np.tile(self.absolute_damping[self.solved], len(q))
+        floor = self.absolute_damping[self.solved]
+        diagonal = np.arange(len(self.solved))
         for _attempt in range(8):
             # Factorised in place: a failed attempt (rare) assembles the matrix again.
             system = self._assemble(work)
-            kernel.freeze_variables(system.ab, system.u, np.zeros(system.ab.shape[1]), frozen)
-            system.ab[system.u] *= 1.0 + damping
-            system.ab[system.u] += floor
-            factor, info = lapack.dpbtrf(system.ab, lower=0, overwrite_ab=1)
-            if info == 0:
-                return factor, frozen, damping
+            kernel.freeze_variables(system.diag, system.near, system.far, frozen)
+            system.diag[:, diagonal, diagonal] *= 1.0 + damping
+            system.diag[:, diagonal, diagonal] += floor
+            if kernel.factor_blocks(system.diag, system.near, system.far) == 0:
+                return system, frozen, damping
             damping *= 10.0  # not positive definite: damp more
         return None, frozen, damping
 
@@ -410,9 +415,8 @@ class TeacherSolver:
                     break
             flat_grad = grad[:, self.solved].ravel()  # a copy: grad itself is kept
             flat_grad[frozen] = 0.0
-            solved_delta, _info = lapack.dpbtrs(factor, -flat_grad, lower=0)
             delta = np.zeros((len(p), self.n))
-            delta[:, self.solved] = solved_delta.reshape(len(p), len(self.solved))
+            delta[:, self.solved] = factor.solve(-flat_grad.reshape(len(p), len(self.solved)))
             # Backtracking along the step before giving up on it: the direction is a descent
             # direction (the damped matrix is positive definite), and a cost evaluation is
             # ~10x cheaper than the factorisation a more damped step would need.

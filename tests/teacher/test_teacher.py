@@ -11,41 +11,81 @@ from adamorph.robots.registry import get_robot
 from adamorph.teacher import TeacherSolver, build_targets, retarget_with_teacher
 from adamorph.robots.kinematics import jacobians
 from adamorph.teacher import kernel
-from adamorph.teacher.solver import HESSIAN, SELF_COLLISION_WEIGHT, TeacherConfig, _Banded
+from adamorph.teacher.solver import HESSIAN, SELF_COLLISION_WEIGHT, TeacherConfig, _BlockSystem
 from tests.conftest import BYE, RAISE_HANDS, RUN, WALK, WALK_NORMAL, WAVE
 
 
-@pytest.mark.parametrize("frames", [1, 2, 3, 6])
-def test_banded_assembly_equals_dense(frames):
-    """fill_banded against the dense matrix built term by term: per-frame blocks, sliding
-    blocks between frame pairs, and the smoothness terms as D^T W D, on a subset of unknowns."""
-    rng = np.random.default_rng(frames)
-    n = 5
-    solved = np.array([0, 1, 3, 4])
-    m = len(solved)
-    diag = rng.normal(size=(frames, n, n))
-    diag = diag + np.swapaxes(diag, 1, 2)
+def _dense_system(frames, n, solved, rng):
+    """Random per-frame blocks, sliding blocks and smoothness weights, and the dense matrix
+    they stand for, built term by term (smoothness as D^T W D), on the solved unknowns."""
+    jac = rng.normal(size=(frames, n + 2, n))
+    diag = np.einsum("tki,tkj->tij", jac, jac) + 0.1 * np.eye(n)  # positive definite per frame
     pairs = np.array([k for k in (0, 2, 3) if k < frames - 1], dtype=np.int64)
-    cross = rng.normal(size=(max(len(pairs), 1), n, n))
+    cross = 0.1 * rng.normal(size=(max(len(pairs), 1), n, n))
     w_v, w_a = rng.uniform(0.1, 1.0, n), rng.uniform(0.1, 1.0, n)
-    system = _Banded(frames, m, np.full((2 * m + 1, frames * m), np.nan, order="F"))  # stale buffer
-    kernel.fill_banded(np.triu(diag), pairs, cross[: len(pairs)], solved, w_v[solved], w_a[solved],
-                       system.ab, system.u)
     full = np.zeros((frames * n, frames * n))
     for t in range(frames):
         full[t * n:(t + 1) * n, t * n:(t + 1) * n] += diag[t]
     for k, t in enumerate(pairs):
         full[t * n:(t + 1) * n, (t + 1) * n:(t + 2) * n] += cross[k]
+        full[(t + 1) * n:(t + 2) * n, t * n:(t + 1) * n] += cross[k].T
     first = np.diff(np.eye(frames), axis=0)  # (T-1, T) velocity rows
     second = np.diff(np.eye(frames), n=2, axis=0) if frames >= 3 else np.zeros((0, frames))
     full += np.kron(first.T @ first, np.diag(w_v)) + np.kron(second.T @ second, np.diag(w_a))
     keep = (np.arange(frames)[:, None] * n + solved).ravel()
-    dense = np.triu(full[np.ix_(keep, keep)])
-    u = system.u
-    for i in range(frames * m):
-        for j in range(i, min(frames * m, i + u + 1)):
-            assert system.ab[u + i - j, j] == pytest.approx(dense[i, j], abs=1e-12), (i, j)
-    assert np.isfinite(system.ab).all()  # every entry of the stale buffer was written
+    return (np.triu(diag), pairs, cross[: len(pairs)], w_v[solved], w_a[solved]), full[np.ix_(keep, keep)]
+
+
+@pytest.mark.parametrize("frames", [1, 2, 3, 6])
+def test_block_assembly_equals_dense(frames):
+    """fill_blocks against the dense matrix, with every entry of stale buffers overwritten."""
+    rng = np.random.default_rng(frames)
+    n, solved = 5, np.array([0, 1, 3, 4])
+    m = len(solved)
+    (hess, pairs, cross, w_v, w_a), dense = _dense_system(frames, n, solved, rng)
+    diag = np.full((frames, m, m), np.nan)
+    near = np.full((max(frames - 1, 0), m, m), np.nan)
+    far = np.full((max(frames - 2, 0), m), np.nan)
+    kernel.fill_blocks(hess, pairs, cross, solved, w_v, w_a, diag, near, far)
+    rebuilt = np.zeros_like(dense)
+    for t in range(frames):
+        rebuilt[t * m:(t + 1) * m, t * m:(t + 1) * m] = diag[t]
+        if t + 1 < frames:
+            rebuilt[t * m:(t + 1) * m, (t + 1) * m:(t + 2) * m] = near[t]
+            rebuilt[(t + 1) * m:(t + 2) * m, t * m:(t + 1) * m] = near[t].T
+        if t + 2 < frames:
+            rows = t * m + np.arange(m)
+            rebuilt[rows, rows + 2 * m] = rebuilt[rows + 2 * m, rows] = far[t]
+    np.testing.assert_allclose(rebuilt, dense, atol=1e-12)
+
+
+@pytest.mark.parametrize("frames, n", [(1, 5), (2, 5), (3, 5), (7, 5), (60, 30)])
+def test_block_factor_solves_like_dense(frames, n):
+    """factor_blocks + solve_blocks against a dense solve, with frozen unknowns decoupled."""
+    rng = np.random.default_rng(frames + n)
+    solved = np.array([0, 1, 3, 4]) if n == 5 else np.arange(n)
+    m = len(solved)
+    (hess, pairs, cross, w_v, w_a), dense = _dense_system(frames, n, solved, rng)
+    blocks = _BlockSystem(frames, m)
+    kernel.fill_blocks(hess, pairs, cross, solved, w_v, w_a, blocks.diag, blocks.near, blocks.far)
+    frozen = np.unique(rng.integers(0, frames * m, size=max(1, frames // 3))).astype(np.int64)
+    kernel.freeze_variables(blocks.diag, blocks.near, blocks.far, frozen)
+    dense[frozen, :] = 0.0
+    dense[:, frozen] = 0.0
+    dense[frozen, frozen] = 1.0
+    rhs = rng.normal(size=(frames, m))
+    rhs.reshape(-1)[frozen] = 0.0
+    assert kernel.factor_blocks(blocks.diag, blocks.near, blocks.far) == 0
+    x = blocks.solve(rhs)
+    expected = np.linalg.solve(dense, rhs.ravel())
+    np.testing.assert_allclose(x.ravel(), expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+    assert np.all(x.reshape(-1)[frozen] == 0.0)
+
+
+def test_block_factor_reports_an_indefinite_block():
+    diag = np.stack([np.eye(3), -np.eye(3), np.eye(3)])
+    near, far = np.zeros((2, 3, 3)), np.zeros((1, 3))
+    assert kernel.factor_blocks(diag, near, far) == 2
 
 
 @pytest.mark.parametrize("name", ["unitree_g1", "fourier_gr1t2", "robotis_op3"])
