@@ -549,57 +549,52 @@ def solve_blocks(diag, near, far, rhs):
             b[i] = s
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, fastmath=REASSOCIATE)
 def solve_frame_blocks(hess, grad, damping, floor, frozen, delta):
     """Per-frame damped Gauss-Newton steps, every frame on its own (no temporal coupling):
     (H_t + damping_t diag(H_t) + diag(floor)) delta_t = -g_t, with ``frozen`` (T, n) unknowns
     held. hess holds upper triangles. Dense Cholesky per frame (n <= ~50, ~n^3/6 flops)."""
     frames, n = hess.shape[0], hess.shape[1]
-    a = np.empty((n, n))
+    low = np.zeros((n, n))
     y = np.empty(n)
     for t in range(frames):
-        for i in range(n):
-            for j in range(i, n):
-                a[i, j] = hess[t, i, j]
-            a[i, i] = a[i, i] * (1.0 + damping[t]) + floor[i]
-            y[i] = -grad[t, i]
-        for i in range(n):
-            if frozen[t, i]:
-                for j in range(i, n):
-                    a[i, j] = 0.0
-                for j in range(i):
-                    a[j, i] = 0.0
-                a[i, i] = 1.0
-                y[i] = 0.0
+        h = hess[t]
         ok = True
-        for j in range(n):  # upper Cholesky A = U^T U, U stored in a's upper triangle
-            # Row j of U from the rows above it: contiguous row updates (vectorised), and rows
-            # with a zero coupling (held joints, unrelated limbs) are skipped.
+        for j in range(n):  # H = L L^T, L[i, j] from dot products of rows i and j (contiguous)
+            if frozen[t, j]:
+                for c in range(j):
+                    low[j, c] = 0.0
+                for i in range(j, n):
+                    low[i, j] = 0.0
+                low[j, j] = 1.0
+                continue
+            s = h[j, j] * (1.0 + damping[t]) + floor[j]
             for k in range(j):
-                f = a[k, j]
-                if f != 0.0:
-                    for i in range(j, n):
-                        a[j, i] -= f * a[k, i]
-            if a[j, j] <= 0.0:
+                s -= low[j, k] * low[j, k]
+            if not s > 0.0:
                 ok = False
                 break
-            d = np.sqrt(a[j, j])
-            a[j, j] = d
+            d = np.sqrt(s)
+            low[j, j] = d
             for i in range(j + 1, n):
-                a[j, i] /= d
+                if frozen[t, i]:
+                    low[i, j] = 0.0
+                    continue
+                s = h[j, i]
+                for k in range(j):
+                    s -= low[i, k] * low[j, k]
+                low[i, j] = s / d
         if not ok:
             for i in range(n):
                 delta[t, i] = 0.0
             continue
-        for i in range(n):  # U^T z = y
-            s = y[i]
+        for i in range(n):  # L z = -g
+            s = 0.0 if frozen[t, i] else -grad[t, i]
             for k in range(i):
-                s -= a[k, i] * y[k]
-            y[i] = s / a[i, i]
-        for i in range(n - 1, -1, -1):  # U x = z
+                s -= low[i, k] * y[k]
+            y[i] = s / low[i, i]
+        for i in range(n - 1, -1, -1):  # L^T x = z
             s = y[i]
             for k in range(i + 1, n):
-                s -= a[i, k] * y[k]
-            y[i] = s / a[i, i]
-        for i in range(n):
-            delta[t, i] = y[i]
+                s -= low[k, i] * delta[t, k]
+            delta[t, i] = s / low[i, i]
