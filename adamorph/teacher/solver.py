@@ -420,9 +420,17 @@ class TeacherSolver:
             # Backtracking along the step before giving up on it: the direction is a descent
             # direction (the damped matrix is positive definite), and a cost evaluation is
             # ~10x cheaper than the factorisation a more damped step would need.
-            for scale in (1.0, 0.5, 0.25):
+            # A stale factor's step that fails at full length is not worth shortening: the
+            # fresh factorisation it falls back to is what the shortened steps failed to beat.
+            # While every accepted step gets a fresh factorisation anyway (the first
+            # fresh_steps), the full-length trial builds the Gauss-Newton blocks at once,
+            # saving the cost-only evaluation before them.
+            speculate = fresh and accepted + 1 < cfg.fresh_steps
+            for scale in (1.0, 0.5, 0.25) if fresh else (1.0,):
                 candidate = self._step(p, rot, q, delta * scale)
-                new_cost = self._evaluate(targets, *candidate, build=COST, work=work)[0]
+                build = HESSIAN if speculate and scale == 1.0 else COST
+                new_cost, new_grad = self._evaluate(targets, *candidate, build=build, work=work)
+                have_hessian = have_hessian and build == COST  # the blocks in work are the candidate's now
                 if new_cost < cost:
                     break
             if not new_cost < cost:
@@ -454,7 +462,10 @@ class TeacherSolver:
             if refresh:
                 factor = None
                 damping = max(damping / 3.0, 1e-7)
-            cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN if refresh else GRADIENT, work=work)
+            if refresh and build == HESSIAN and scale == 1.0:
+                cost, grad = new_cost, new_grad  # built with the trial step
+            else:
+                cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN if refresh else GRADIENT, work=work)
             have_hessian, fresh = refresh, False
         error = np.linalg.norm(self.tracked_positions(p, rot, q) - targets.positions, axis=-1).mean(axis=1)
         return RobotTrajectory(
