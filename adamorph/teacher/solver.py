@@ -81,7 +81,7 @@ class TeacherConfig:
     per_frame_steps: int = 4  # frame-by-frame steps before the coupled solve (cheap start)
     reseed_jumps: bool = True  # re-solve frames that jumped to another IK branch than their neighbours
     max_steps: int = 20  # Gauss-Newton steps tried (rejected ones included)
-    max_factorisations: int = 8  # banded Cholesky factorisations (the expensive part of a step)
+    max_factorisations: int = 8  # block factorisations of the coupled matrix (the expensive part of a step)
     max_sunk_factorisations: int = 12  # ... and while a foot point is deeper than max_penetration (twice the steps, too)
     fresh_steps: int = 5  # the first steps each get a fresh factorisation ...
     factor_reuse: int = 6  # ... later ones reuse one factor for up to this many extra steps
@@ -269,7 +269,7 @@ class TeacherSolver:
     def _per_frame_start(self, targets: TeacherTargets, p, rot, q, work, steps: int | None = None):
         """A few Levenberg-Marquardt steps of every frame on its own (per-frame terms only: no
         smoothness, no sliding), accepted frame by frame. Each costs one dense n x n solve per
-        frame instead of a banded factorisation, and brings every frame close to its own IK
+        frame instead of a factorisation of the coupled matrix, and brings every frame close to its own IK
         optimum, so the coupled solve that follows starts near the answer."""
         cfg = self.config
         frames = len(p)
