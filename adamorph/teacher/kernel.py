@@ -221,6 +221,61 @@ def _accumulate_pose(jac, res, rot_res, w_p, w_r, cols, c0, c1, hess, grad, with
 
 
 @numba.njit(cache=True, nogil=True)
+def _accumulate_root(jac, res, rot_res, w_p, w_r, with_rot, x, root_pos, cols, c0, c1, hess, grad, with_hess):
+    """The root's share (columns 0-5) of ``_accumulate_pose`` for a point below the root, in
+    closed form. The root's Jacobian columns are known: position rows [I, -[r]x] with
+    r = x - root, rotation rows [0, I]. So the root-root block is w_p [[I, -[r]x], [[r]x,
+    |r|^2 I - r r^T]] + w_r [[0, 0], [0, I]], and each joint column (jac[:, j] for
+    cols[c0 + j]) meets the root as [w_p a; r x (w_p a) + w_r omega]. On a typical 11-column
+    point this is about a third of the products of the generic loop, which the per-frame
+    build spends most of its time on."""
+    r0, r1, r2 = x[0] - root_pos[0], x[1] - root_pos[1], x[2] - root_pos[2]
+    e0, e1, e2 = w_p * res[0], w_p * res[1], w_p * res[2]
+    grad[0] += e0
+    grad[1] += e1
+    grad[2] += e2
+    grad[3] += r1 * e2 - r2 * e1
+    grad[4] += r2 * e0 - r0 * e2
+    grad[5] += r0 * e1 - r1 * e0
+    if with_rot:
+        grad[3] += w_r * rot_res[0]
+        grad[4] += w_r * rot_res[1]
+        grad[5] += w_r * rot_res[2]
+    if not with_hess:
+        return
+    rr = w_r if with_rot else 0.0
+    hess[0, 0] += w_p
+    hess[1, 1] += w_p
+    hess[2, 2] += w_p
+    hess[0, 4] += w_p * r2
+    hess[0, 5] -= w_p * r1
+    hess[1, 3] -= w_p * r2
+    hess[1, 5] += w_p * r0
+    hess[2, 3] += w_p * r1
+    hess[2, 4] -= w_p * r0
+    hess[3, 3] += w_p * (r1 * r1 + r2 * r2) + rr
+    hess[4, 4] += w_p * (r0 * r0 + r2 * r2) + rr
+    hess[5, 5] += w_p * (r0 * r0 + r1 * r1) + rr
+    hess[3, 4] -= w_p * r0 * r1
+    hess[3, 5] -= w_p * r0 * r2
+    hess[4, 5] -= w_p * r1 * r2
+    for j in range(c1 - c0):
+        cb = cols[c0 + j]
+        a0, a1, a2 = w_p * jac[0, j], w_p * jac[1, j], w_p * jac[2, j]
+        hess[0, cb] += a0
+        hess[1, cb] += a1
+        hess[2, cb] += a2
+        m0, m1, m2 = r1 * a2 - r2 * a1, r2 * a0 - r0 * a2, r0 * a1 - r1 * a0
+        if with_rot:
+            m0 += w_r * jac[3, j]
+            m1 += w_r * jac[4, j]
+            m2 += w_r * jac[5, j]
+        hess[3, cb] += m0
+        hess[4, cb] += m1
+        hess[5, cb] += m2
+
+
+@numba.njit(cache=True, nogil=True)
 def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
                     joint_ref, root_body, column_ptr, columns,
                     root_p, root_r, dof, map_ids, points, w_pos, w_rot, target_pos, target_rot,
@@ -276,6 +331,11 @@ def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, j
             total += w_rot[m] * (rot_res[0] ** 2 + rot_res[1] ** 2 + rot_res[2] ** 2)
             if build:
                 c0, c1 = column_ptr[m], column_ptr[m + 1]
+                # A point below the root: its first six columns are the root's (compile_tree),
+                # handled in closed form; the generic loops below see the joint columns only.
+                rooted = c1 - c0 >= 6 and columns[c0] == 0 and columns[c0 + 5] == 5
+                if rooted:
+                    c0 += 6
                 _point_jacobian(x, root_pos, columns, c0, c1, joint_hinge, axis_w, anchor_w, jac)
                 if w_rot[m] > 0.0:
                     for c in range(c0, c1):  # rotation rows 3..5 of the same columns
@@ -294,6 +354,9 @@ def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, j
                                      with_hess)
                 else:
                     _accumulate(jac, res, w_pos[m], columns, c0, c1, hess[t], grad[t], with_hess)
+                if rooted:
+                    _accumulate_root(jac, res, rot_res, w_pos[m], w_rot[m], w_rot[m] > 0.0, x, root_pos, columns,
+                                     c0, c1, hess[t], grad[t], with_hess)
         keypoint_error[t] = kp / max(num_mapped, 1)
         for f in range(foot_ids.shape[0]):
             b = foot_ids[f]
