@@ -613,25 +613,29 @@ def solve_blocks(diag, near, far, rhs):
 
 
 @numba.njit(cache=True, nogil=True, fastmath=REASSOCIATE)
-def solve_frame_blocks(hess, grad, damping, floor, frozen, delta):
+def solve_frame_blocks(hess, grad, damping, floor, frozen, solved, delta):
     """Per-frame damped Gauss-Newton steps, every frame on its own (no temporal coupling):
-    (H_t + damping_t diag(H_t) + diag(floor)) delta_t = -g_t, with ``frozen`` (T, n) unknowns
-    held. hess holds upper triangles. Dense Cholesky per frame (n <= ~50, ~n^3/6 flops)."""
-    frames, n = hess.shape[0], hess.shape[1]
-    low = np.zeros((n, n))
-    y = np.empty(n)
+    (H_t + damping_t diag(H_t) + diag(floor)) delta_t = -g_t over the ``solved`` unknowns
+    (sorted indices; the others get a zero step), with ``frozen`` (T, n) unknowns held.
+    hess holds upper triangles. Dense Cholesky per frame (m <= ~50, ~m^3/6 flops)."""
+    frames, m = hess.shape[0], solved.shape[0]
+    low = np.zeros((m, m))
+    y = np.empty(m)
+    x = np.empty(m)
     for t in range(frames):
         h = hess[t]
+        held = frozen[t]
         ok = True
-        for j in range(n):  # H = L L^T, L[i, j] from dot products of rows i and j (contiguous)
-            if frozen[t, j]:
+        for j in range(m):  # H = L L^T, L[i, j] from dot products of rows i and j (contiguous)
+            sj = solved[j]
+            if held[sj]:
                 for c in range(j):
                     low[j, c] = 0.0
-                for i in range(j, n):
+                for i in range(j, m):
                     low[i, j] = 0.0
                 low[j, j] = 1.0
                 continue
-            s = h[j, j] * (1.0 + damping[t]) + floor[j]
+            s = h[sj, sj] * (1.0 + damping[t]) + floor[sj]
             for k in range(j):
                 s -= low[j, k] * low[j, k]
             if not s > 0.0:
@@ -639,25 +643,28 @@ def solve_frame_blocks(hess, grad, damping, floor, frozen, delta):
                 break
             d = np.sqrt(s)
             low[j, j] = d
-            for i in range(j + 1, n):
-                if frozen[t, i]:
+            for i in range(j + 1, m):
+                si = solved[i]
+                if held[si]:
                     low[i, j] = 0.0
                     continue
-                s = h[j, i]
+                s = h[sj, si]
                 for k in range(j):
                     s -= low[i, k] * low[j, k]
                 low[i, j] = s / d
+        delta[t, :] = 0.0
         if not ok:
-            for i in range(n):
-                delta[t, i] = 0.0
             continue
-        for i in range(n):  # L z = -g
-            s = 0.0 if frozen[t, i] else -grad[t, i]
+        for i in range(m):  # L z = -g
+            si = solved[i]
+            s = 0.0 if held[si] else -grad[t, si]
             for k in range(i):
                 s -= low[i, k] * y[k]
             y[i] = s / low[i, i]
-        for i in range(n - 1, -1, -1):  # L^T x = z
+        for i in range(m - 1, -1, -1):  # L^T x = z
             s = y[i]
-            for k in range(i + 1, n):
-                s -= low[k, i] * delta[t, k]
-            delta[t, i] = s / low[i, i]
+            for k in range(i + 1, m):
+                s -= low[k, i] * x[k]
+            x[i] = s / low[i, i]
+        for i in range(m):
+            delta[t, solved[i]] = x[i]

@@ -279,7 +279,8 @@ class TeacherSolver:
             self._frame_terms(targets, p, rot, q, HESSIAN, work)
             cost = work["cost"].copy()
             frozen = self._at_limit(work["grad"], q)
-            kernel.solve_frame_blocks(work["hess"], work["grad"], damping, self.absolute_damping, frozen, delta)
+            kernel.solve_frame_blocks(work["hess"], work["grad"], damping, self.absolute_damping, frozen,
+                                     self.solved, delta)
             cand_p, cand_rot, cand_q = self._step(p, rot, q, delta)
             self._frame_terms(targets, cand_p, cand_rot, cand_q, COST, work)
             better = work["cost"] < cost
