@@ -612,59 +612,73 @@ def solve_blocks(diag, near, far, rhs):
             b[i] = s
 
 
+FRAME_CHUNK = 32  # frames per batch of solve_frame_blocks: its (m, m, chunk) buffer stays in L2
+
+
 @numba.njit(cache=True, nogil=True, fastmath=REASSOCIATE)
 def solve_frame_blocks(hess, grad, damping, floor, frozen, solved, delta):
     """Per-frame damped Gauss-Newton steps, every frame on its own (no temporal coupling):
     (H_t + damping_t diag(H_t) + diag(floor)) delta_t = -g_t over the ``solved`` unknowns
     (sorted indices; the others get a zero step), with ``frozen`` (T, n) unknowns held.
-    hess holds upper triangles. Dense Cholesky per frame (m <= ~50, ~m^3/6 flops)."""
+    hess holds upper triangles. A frame whose matrix is not positive definite gets a zero step.
+
+    Why batched: one m x m Cholesky (m <= ~50) is a chain of short loops that ran at ~0.3
+    GFLOP/s frame by frame; the same operations on FRAME_CHUNK frames at once (frame index
+    innermost) are long, independent vector loops."""
     frames, m = hess.shape[0], solved.shape[0]
-    low = np.zeros((m, m))
-    y = np.empty(m)
-    x = np.empty(m)
-    for t in range(frames):
-        h = hess[t]
-        held = frozen[t]
-        ok = True
-        for j in range(m):  # H = L L^T, L[i, j] from dot products of rows i and j (contiguous)
-            sj = solved[j]
-            if held[sj]:
-                for c in range(j):
-                    low[j, c] = 0.0
-                for i in range(j, m):
-                    low[i, j] = 0.0
-                low[j, j] = 1.0
-                continue
-            s = h[sj, sj] * (1.0 + damping[t]) + floor[sj]
-            for k in range(j):
-                s -= low[j, k] * low[j, k]
-            if not s > 0.0:
-                ok = False
-                break
-            d = np.sqrt(s)
-            low[j, j] = d
-            for i in range(j + 1, m):
-                si = solved[i]
-                if held[si]:
-                    low[i, j] = 0.0
+    a = np.empty((m, m, FRAME_CHUNK))  # lower triangle a[i, j, f], i >= j, of chunk frame f
+    b = np.empty((m, FRAME_CHUNK))
+    ok = np.empty(FRAME_CHUNK, dtype=np.bool_)
+    for start in range(0, frames, FRAME_CHUNK):
+        count = min(FRAME_CHUNK, frames - start)
+        for f in range(count):
+            t = start + f
+            h, held = hess[t], frozen[t]
+            ok[f] = True
+            for j in range(m):  # column j of the lower triangle = row sj of hess's upper one
+                sj = solved[j]
+                source = h[sj]
+                if held[sj]:  # decoupled: identity row and column, zero right-hand side
+                    for i in range(j + 1, m):
+                        a[i, j, f] = 0.0
+                    a[j, j, f] = 1.0
+                    b[j, f] = 0.0
                     continue
-                s = h[sj, si]
+                for i in range(j + 1, m):
+                    si = solved[i]
+                    a[i, j, f] = 0.0 if held[si] else source[si]
+                a[j, j, f] = source[sj] * (1.0 + damping[t]) + floor[sj]
+                b[j, f] = -grad[t, sj]
+        for j in range(m):  # Cholesky, lower, in place
+            for i in range(j, m):
                 for k in range(j):
-                    s -= low[i, k] * low[j, k]
-                low[i, j] = s / d
-        delta[t, :] = 0.0
-        if not ok:
-            continue
-        for i in range(m):  # L z = -g
-            si = solved[i]
-            s = 0.0 if held[si] else -grad[t, si]
+                    for f in range(count):
+                        a[i, j, f] -= a[i, k, f] * a[j, k, f]
+                if i == j:
+                    for f in range(count):
+                        if not a[j, j, f] > 0.0:
+                            ok[f] = False
+                            a[j, j, f] = 1.0
+                        a[j, j, f] = np.sqrt(a[j, j, f])
+                else:
+                    for f in range(count):
+                        a[i, j, f] /= a[j, j, f]
+        for i in range(m):  # L z = b
             for k in range(i):
-                s -= low[i, k] * y[k]
-            y[i] = s / low[i, i]
+                for f in range(count):
+                    b[i, f] -= a[i, k, f] * b[k, f]
+            for f in range(count):
+                b[i, f] /= a[i, i, f]
         for i in range(m - 1, -1, -1):  # L^T x = z
-            s = y[i]
             for k in range(i + 1, m):
-                s -= low[k, i] * x[k]
-            x[i] = s / low[i, i]
-        for i in range(m):
-            delta[t, solved[i]] = x[i]
+                for f in range(count):
+                    b[i, f] -= a[k, i, f] * b[k, f]
+            for f in range(count):
+                b[i, f] /= a[i, i, f]
+        for f in range(count):
+            t = start + f
+            for c in range(delta.shape[1]):
+                delta[t, c] = 0.0
+            if ok[f]:
+                for i in range(m):
+                    delta[t, solved[i]] = b[i, f]

@@ -82,6 +82,31 @@ def test_block_factor_solves_like_dense(frames, n):
     assert np.all(x.reshape(-1)[frozen] == 0.0)
 
 
+def test_per_frame_solves_equal_dense():
+    """solve_frame_blocks (batched over frames) against one dense solve per frame: a frame count
+    that is not a multiple of the batch, held unknowns, unsolved unknowns and an indefinite frame."""
+    rng = np.random.default_rng(3)
+    frames, n = kernel.FRAME_CHUNK + 5, 7
+    solved = np.array([0, 1, 2, 4, 5, 6])
+    jac = rng.normal(size=(frames, n + 2, n))
+    full = np.einsum("tki,tkj->tij", jac, jac) + 0.1 * np.eye(n)
+    full[3] = -np.eye(n)  # not positive definite: a zero step
+    grad = rng.normal(size=(frames, n))
+    damping = rng.uniform(0.0, 0.5, frames)
+    floor = rng.uniform(0.0, 0.1, n)
+    frozen = rng.random((frames, n)) < 0.15
+    delta = np.full((frames, n), np.nan)
+    kernel.solve_frame_blocks(np.triu(full), grad, damping, floor, frozen, solved, delta)
+    for t in range(frames):
+        keep = [c for c in solved if not frozen[t, c]]
+        expected = np.zeros(n)
+        if t != 3:
+            a = full[t][np.ix_(keep, keep)]
+            a[np.diag_indices(len(keep))] = a.diagonal() * (1.0 + damping[t]) + floor[keep]
+            expected[keep] = np.linalg.solve(a, -grad[t, keep])
+        np.testing.assert_allclose(delta[t], expected, rtol=1e-9, atol=1e-12)
+
+
 def test_block_factor_reports_an_indefinite_block():
     diag = np.stack([np.eye(3), -np.eye(3), np.eye(3)])
     near, far = np.zeros((2, 3, 3)), np.zeros((1, 3))
