@@ -37,7 +37,6 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from adamorph import geometry as geo
-from adamorph.metrics import tracked_point_positions
 from adamorph.robots.robot import Robot
 from adamorph.robots.trajectory import RobotTrajectory
 from adamorph.teacher import kernel
@@ -262,10 +261,6 @@ class TeacherSolver:
                            system.diag, system.near, system.far)
         return system
 
-    def tracked_positions(self, p: np.ndarray, rot: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """(T, M, 3) world positions of the tracked points of the mapped bodies."""
-        return tracked_point_positions(self.robot, p, rot, q, self.tracked_points)
-
     def _per_frame_start(self, targets: TeacherTargets, p, rot, q, work, steps: int | None = None):
         """A few Levenberg-Marquardt steps of every frame on its own (per-frame terms only: no
         smoothness, no sliding), accepted frame by frame. Each costs one dense n x n solve per
@@ -468,7 +463,8 @@ class TeacherSolver:
             else:
                 cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN if refresh else GRADIENT, work=work)
             have_hessian, fresh = refresh, False
-        error = np.linalg.norm(self.tracked_positions(p, rot, q) - targets.positions, axis=-1).mean(axis=1)
+        self._frame_terms(targets, p, rot, q, COST, work)  # the compiled FK: 3x faster than the NumPy one here
+        error = work["keypoint_error"].copy()
         return RobotTrajectory(
             robot=self.robot.name, fps=targets.fps, root_pos=p, root_quat_wxyz=geo.matrix_to_quat_wxyz(rot),
             dof_pos=q, joint_names=self.robot.joint_names, joint_range=self.robot.joint_ranges.copy(),
