@@ -19,8 +19,9 @@ projected into [q_min, q_max]. The per-frame terms and the sliding blocks run in
 kernels (``kernel.py``). Smoothness and foot sliding couple neighbouring frames, so the
 Gauss-Newton matrix is block-pentadiagonal (frame blocks; the blocks two frames apart are
 diagonal); it is written straight into frame-block storage and factorised by block elimination
-(``kernel.factor_blocks``) in O(T n^3) instead of a dense O((T n)^3) solve. A few frame-by-frame steps come first (a dense n x n solve per frame, cheap) and late
-steps reuse a factorisation (chord steps): the schedule is in ``_solve``; between the
+(``kernel.factor_blocks``) in O(T n^3) instead of a dense O((T n)^3) solve. A few frame-by-frame
+steps come first (a dense n x n solve per frame, cheap) and late steps reuse a factorisation
+(chord steps): the schedule is in ``_solve``; between the
 frame-by-frame start and the coupled solve, frames that jumped to another IK branch than their
 neighbours are re-solved frame by frame from the neighbours' joints (``_reseed_jumps``). The
 first guess of every frame is the human pelvis pose itself, not the previous frame's answer, so
@@ -125,7 +126,7 @@ class _BlockSystem:
             self.far = np.empty((max(frames - 2, 0), m))
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """x with A x = rhs, rhs (T, m) (after ``factorise``)."""
+        """x with A x = rhs, rhs (T, m), from the factor (after ``kernel.factor_blocks``)."""
         x = np.ascontiguousarray(rhs, dtype=float).copy()
         kernel.solve_blocks(self.diag, self.near, self.far, x)
         return x
@@ -264,8 +265,8 @@ class TeacherSolver:
     def _per_frame_start(self, targets: TeacherTargets, p, rot, q, work, steps: int | None = None):
         """A few Levenberg-Marquardt steps of every frame on its own (per-frame terms only: no
         smoothness, no sliding), accepted frame by frame. Each costs one dense n x n solve per
-        frame instead of a factorisation of the coupled matrix, and brings every frame close to its own IK
-        optimum, so the coupled solve that follows starts near the answer."""
+        frame instead of a factorisation of the coupled matrix, and brings every frame close to
+        its own IK optimum, so the coupled solve that follows starts near the answer."""
         cfg = self.config
         frames = len(p)
         damping = np.full(frames, cfg.initial_damping)
