@@ -127,7 +127,7 @@ class _BlockSystem:
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """x with A x = rhs, rhs (T, m), from the factor (after ``kernel.factor_blocks``)."""
-        x = np.ascontiguousarray(rhs, dtype=float).copy()
+        x = np.array(rhs, dtype=float, order="C")  # a copy: solve_blocks overwrites it
         kernel.solve_blocks(self.diag, self.near, self.far, x)
         return x
 
