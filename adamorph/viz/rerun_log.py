@@ -46,7 +46,9 @@ PALETTE = [  # distinguishable series colours, none of them the human's orange
 ]  # fmt: skip
 HUMAN_COLOR = (255, 128, 0)  # skeleton: orange, unlike any robot
 APP_ID = "adamorph"
-FOCUS_ENTITY = "/world/focus"  # an invisible point on the subject's path, tracked by the 3-D view's eye
+FOCUS_ENTITY = "/world/focus"  # an invisible box around everyone shown, tracked by the 3-D view's eye
+FOCUS_HEIGHT_M = 0.8  # the eye looks at this height above the ground (about a standing human's hips)
+FOCUS_MARGIN_M = 0.3  # the focus box reaches this far around each root: about half a body's width
 
 
 @dataclass
@@ -169,12 +171,33 @@ def camera_setup(scene: Scene, robots: list[str], layout: str) -> tuple[np.ndarr
     cells = grid_offsets(count, forward=forward) if layout == "grid" else np.zeros((max(count, 1), 3))
     path = _focus_path(scene)
     start = np.zeros(3) if path is None or not len(path) else np.array([path[0, 0], path[0, 1], 0.0])
-    center = start + cells.mean(axis=0) + [0.0, 0.0, 0.8]
+    center = start + cells.mean(axis=0) + [0.0, 0.0, FOCUS_HEIGHT_M]
     extent = float(np.ptp(cells, axis=0).max()) if len(cells) > 1 else 0.0
     distance = 3.0 + 1.3 * extent
     right = np.cross(forward, [0.0, 0.0, 1.0])
     eye = center + distance * (0.85 * forward + 0.35 * right) + [0.0, 0.0, 0.35 * distance]
     return cells, eye, center
+
+
+def focus_boxes(scene: Scene, robots: list[str], cells: np.ndarray) -> np.ndarray:
+    """(T, 2, 3) per frame, opposite corners of a box around every subject shown, in view coordinates.
+
+    Rerun's eye fits the tracked entity's bounding box into the view, so the focus entity is this
+    box: a single point made the viewer zoom in onto the group's centre with the human out of view.
+    The box follows each subject's own root because the robots drift from the human's path (the
+    teacher scales the root's translation to the robot's size), 0.9 m in a 2 s run for G1.
+    """
+    roots = []
+    if scene.joint_positions is not None:
+        roots.append(scene.joint_positions[:, 0])
+    roots += [scene.trajectories[name].root_pos for name in robots]
+    num_frames = max(len(r) for r in roots)
+    held = [np.concatenate([r, np.repeat(r[-1:], num_frames - len(r), axis=0)]) for r in roots]  # hold the last
+    placed = np.stack(held, axis=1) + cells[None, : len(held)]
+    low, high = placed.min(axis=1), placed.max(axis=1)
+    low = np.c_[low[:, :2] - FOCUS_MARGIN_M, np.minimum(low[:, 2] - FOCUS_HEIGHT_M, 0.0)]
+    high = np.c_[high[:, :2] + FOCUS_MARGIN_M, high[:, 2] + FOCUS_HEIGHT_M]
+    return np.stack([low, high], axis=1)
 
 
 def blueprint(scene: Scene, robots: list[str], has_metrics: bool, layout: str = "grid") -> rrb.Blueprint:
@@ -213,13 +236,13 @@ def log_scene(rec: rr.RecordingStream, scene: Scene, robots: list[str], layout: 
     frames = np.arange(scene.num_frames)
     times = _times(frames, scene.fps)
     has_human = scene.joint_positions is not None
-    cells, _, target = camera_setup(scene, robots, layout)
-    path = _focus_path(scene)
-    if path is not None and len(path):
-        moved = np.c_[path[:, :2] - path[0, :2], np.zeros(len(path))]  # the camera follows the root, level
-        rec.log(FOCUS_ENTITY, rr.Points3D([[0.0, 0.0, 0.0]], radii=0.001, colors=[(0, 0, 0, 0)]), static=True)
-        _send_transforms(rec, FOCUS_ENTITY, _times(np.arange(len(path)), scene.fps), target + moved,
-                         np.tile([0.0, 0.0, 0.0, 1.0], (len(path), 1)))
+    cells, _, _ = camera_setup(scene, robots, layout)
+    if has_human or robots:
+        boxes = focus_boxes(scene, robots, cells)
+        rec.log(FOCUS_ENTITY, rr.Points3D.from_fields(radii=0.001, colors=[(0, 0, 0, 0)]), static=True)
+        rec.send_columns(FOCUS_ENTITY, indexes=_times(np.arange(len(boxes)), scene.fps),
+                         columns=rr.Points3D.columns(positions=boxes.reshape(-1, 3).astype(np.float32))
+                         .partition([2] * len(boxes)))
     rec.send_recording_name(" / ".join(x for x in (scene.subject, scene.name) if x) or scene.source.stem)
     rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     label = ", ".join(x for x in (f"subject: {scene.subject}" if scene.subject else "", f"clip: {scene.name}") if x)

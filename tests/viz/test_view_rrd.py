@@ -94,6 +94,39 @@ def test_link_transforms_are_the_fk(viz_files: VizFiles, tmp_path: Path) -> None
     assert not [e for e in data if e.startswith("/world/robots/fourier_gr2")]  # only the chosen robot
 
 
+def _per_frame(data: dict, entity: str, column: str) -> np.ndarray:
+    rows = []
+    for batch in data[entity]["batches"]:
+        rows += zip(batch.column("frame").cast(pa.int64()).to_pylist(), batch.column(column).to_pylist())
+    return np.array([value for _, value in sorted(rows)], dtype=float)
+
+
+def test_tracked_box_holds_every_subject_in_every_frame(viz_files: VizFiles, tmp_path: Path) -> None:
+    """The 3-D eye tracks /world/focus and frames its bounding box: it must hold the human and every
+    robot all clip long (the robots drift from the human's path, so a box fixed to the human would not)."""
+    from adamorph.robots.registry import get_robot
+    from adamorph.viz.rerun_log import FOCUS_ENTITY, camera_setup
+    from adamorph.viz.scene import load_scene
+    from adamorph.viz.viewer import save_rrd
+
+    out = tmp_path / "grid.rrd"
+    scene = load_scene(viz_files.robots_h5)
+    save_rrd(scene, out, list(VIEW_ROBOTS), layout="grid", human_surface=False)
+    data = read_rrd(out)
+    cells, _, _ = camera_setup(scene, list(VIEW_ROBOTS), "grid")
+    boxes = _per_frame(data, FOCUS_ENTITY, "Points3D:positions")  # (T, 2 corners, 3)
+    assert boxes.shape == (viz_files.num_frames, 2, 3)
+    roots = [_per_frame(data, "/world/human/joints", "Points3D:positions")[:, 0] + cells[0]]
+    for k, name in enumerate(VIEW_ROBOTS):
+        link = f"/world/robots/{name}/{get_robot(name).spec.root_body}"
+        roots.append(_per_frame(data, link, "Transform3D:translation")[:, 0] + cells[1 + k])
+    for root in roots:
+        assert (root >= boxes[:, 0] - 1e-5).all() and (root <= boxes[:, 1] + 1e-5).all()
+    size = boxes[:, 1] - boxes[:, 0]
+    assert (size[:, :2] < np.ptp(cells[:, :2], axis=0) + 0.6 + 2.5).all()  # the group, not the whole path
+    assert (size[:, 2] > 1.5).all() and (boxes[:, 0, 2] <= 0.0).all()  # ground to above the heads
+
+
 def test_human_mcap_has_surface_and_activity(viz_files: VizFiles, tmp_path: Path) -> None:
     out = tmp_path / "human.rrd"
     result = CliRunner().invoke(cli(), ["view", str(viz_files.human_mcap), "--save", str(out)])

@@ -24,10 +24,12 @@ from tests.viz.conftest import VizFiles
 ARTIFACT = Path(__file__).resolve().parents[2] / "out" / "ci" / "view_web.png"
 CHROME_FLAGS = ("--headless=new", "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                "--no-first-run", "--disable-dev-shm-usage", "--window-size=1280,800")
+                "--no-first-run", "--disable-dev-shm-usage",
+                "--window-size=960,600")  # SwiftShader fills every pixel on the CPU: 1280x800 took 2x longer under load
 SERVE = ("import sys; from adamorph_cli.main import cli; from adamorph_cli.view_cmd import view\n"
          "'view' in cli.commands or cli.add_command(view)\ncli(sys.argv[1:])")
 TIMEOUT_S = 240  # generous: slow CI machines have needed ~100 s before the first full frame
+MIN_HUMAN_PIXELS, MIN_ROBOT_PIXELS = 150, 3000  # at 960x600 the framed scene gives ~470 and ~5,700
 
 
 def _free_port() -> int:
@@ -108,22 +110,29 @@ def test_view_web_in_headless_chromium(viz_files: VizFiles, tmp_path: Path) -> N
         browser.get(url + "&renderer=webgl")
         human = robot = 0
         png = b""
-        deadline = time.monotonic() + TIMEOUT_S
-        while time.monotonic() < deadline:
+        shots = busy = 0
+        start = time.monotonic()
+        while time.monotonic() < start + TIMEOUT_S:
             time.sleep(2.0)
             shot = _screenshot(browser)
             if shot is None:
+                busy += 1
                 continue
-            png = shot
+            png, shots = shot, shots + 1
             human, robot = _analyse(png)
-            if human > 200 and robot > 5000:
+            if human > MIN_HUMAN_PIXELS and robot > MIN_ROBOT_PIXELS:
                 time.sleep(1.0)  # let the rest of the meshes land before the artifact shot
                 png = _screenshot(browser) or png
                 break
         ARTIFACT.parent.mkdir(parents=True, exist_ok=True)
         ARTIFACT.write_bytes(png)
-        assert human > 200, f"no human pixels in the 3-D view (see {ARTIFACT})"
-        assert robot > 5000, f"no robot pixels in the 3-D view (see {ARTIFACT})"
+        # Enough to tell a slow machine from a broken page when CI is the only place it fails.
+        where = (f"after {time.monotonic() - start:.0f} s: {shots} screenshots, {busy} renderer timeouts, "
+                 f"last {human} human / {robot} robot pixels; {browser.capabilities.get('browserVersion')}; "
+                 f"see {ARTIFACT}")
+        assert shots, f"the page never answered a screenshot {where}"
+        assert human > MIN_HUMAN_PIXELS, f"no human pixels in the 3-D view {where}"
+        assert robot > MIN_ROBOT_PIXELS, f"no robot pixels in the 3-D view {where}"
     finally:
         if browser is not None:
             browser.quit()
