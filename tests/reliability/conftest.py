@@ -2,11 +2,22 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import numpy as np
 import pytest
 from reliability_helpers import make_corpus
+
+
+@pytest.fixture(scope="session", autouse=True)
+def sigint_as_in_a_terminal() -> None:
+    """The Ctrl-C tests' children must start with SIGINT at its default, as a foreground command
+    does. A shell starts background jobs (``pytest &``, nohup) with SIGINT ignored, and an ignored
+    signal stays ignored across exec: Python would then install no KeyboardInterrupt handler and
+    the tests' SIGINT would do nothing. A handler set here is reset to the default in each child."""
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")
