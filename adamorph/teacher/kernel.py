@@ -526,10 +526,10 @@ def factor_blocks(diag, near, far):
     is diagonal, so per frame this needs one m x m Cholesky and inverse plus two m x m
     products (BLAS): 2.5-3x faster, measured on the same matrices (docs/teacher.md)."""
     frames, m = diag.shape[0], diag.shape[1]
-    low = np.zeros((m, m))
-    low_inv = np.zeros((m, m))
-    gain = np.empty((m, m))
-    update = np.empty((m, m))
+    low = np.zeros((m, m), dtype=diag.dtype)
+    low_inv = np.zeros((m, m), dtype=diag.dtype)
+    gain = np.empty((m, m), dtype=diag.dtype)
+    update = np.empty((m, m), dtype=diag.dtype)
     for t in range(frames):
         block = diag[t]
         for j in range(m):  # S_t = L L^T, row by row (contiguous dot products)

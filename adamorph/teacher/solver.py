@@ -110,20 +110,28 @@ def warm_up(robot: Robot) -> None:
     TeacherSolver(robot).solve(targets)
 
 
+# The coupled matrix is stored and factorised in single precision: twice the SIMD width and half
+# the memory traffic in factor_blocks / solve_blocks, 5 % faster solves in all (paired timing, 12
+# robots x 3 clips, two runs). Costs, gradients and the accepted states stay double, so a
+# step's small error only changes which descent direction is tried (joints within 3e-3 rad,
+# keypoint error and activity PCC equal to 0.01 mm / 0.001 on those 36 solves).
+BLOCK_DTYPE = np.float32
+
+
 class _BlockSystem:
     """The (T m x T m) normal matrix as frame blocks (``kernel.fill_blocks``): diag (T, m, m),
     near (T-1, m, m) = A[t, t+1], far (T-2, m) = diag of A[t, t+2]. ``kernel.factor_blocks``
     factorises it in place, and ``kernel.solve_blocks`` solves with the factor."""
 
-    def __init__(self, frames: int, m: int, previous: "_BlockSystem | None" = None):
+    def __init__(self, frames: int, m: int, previous: "_BlockSystem | None" = None, dtype: type = BLOCK_DTYPE):
         # One set of buffers per solve, rebuilt and factorised in place (a fresh 5-10 MB
         # array per step cost ~1 ms in page faults).
-        if previous is not None and previous.diag.shape == (frames, m, m):
+        if previous is not None and previous.diag.shape == (frames, m, m) and previous.diag.dtype == dtype:
             self.diag, self.near, self.far = previous.diag, previous.near, previous.far
         else:
-            self.diag = np.empty((frames, m, m))
-            self.near = np.empty((max(frames - 1, 0), m, m))
-            self.far = np.empty((max(frames - 2, 0), m))
+            self.diag = np.empty((frames, m, m), dtype=dtype)
+            self.near = np.empty((max(frames - 1, 0), m, m), dtype=dtype)
+            self.far = np.empty((max(frames - 2, 0), m), dtype=dtype)
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """x with A x = rhs, rhs (T, m), from the factor (after ``kernel.factor_blocks``)."""

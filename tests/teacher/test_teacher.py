@@ -59,14 +59,16 @@ def test_block_assembly_equals_dense(frames):
     np.testing.assert_allclose(rebuilt, dense, atol=1e-12)
 
 
+@pytest.mark.parametrize("dtype, tolerance", [(np.float64, 1e-9), (np.float32, 1e-4)])
 @pytest.mark.parametrize("frames, n", [(1, 5), (2, 5), (3, 5), (7, 5), (60, 30)])
-def test_block_factor_solves_like_dense(frames, n):
-    """factor_blocks + solve_blocks against a dense solve, with frozen unknowns decoupled."""
+def test_block_factor_solves_like_dense(frames, n, dtype, tolerance):
+    """factor_blocks + solve_blocks against a dense solve, with frozen unknowns decoupled; in
+    double precision and in the single precision the solver stores the matrix in."""
     rng = np.random.default_rng(frames + n)
     solved = np.array([0, 1, 3, 4]) if n == 5 else np.arange(n)
     m = len(solved)
     (hess, pairs, cross, w_v, w_a), dense = _dense_system(frames, n, solved, rng)
-    blocks = _BlockSystem(frames, m)
+    blocks = _BlockSystem(frames, m, dtype=dtype)
     kernel.fill_blocks(hess, pairs, cross, solved, w_v, w_a, blocks.diag, blocks.near, blocks.far)
     frozen = np.unique(rng.integers(0, frames * m, size=max(1, frames // 3))).astype(np.int64)
     kernel.freeze_variables(blocks.diag, blocks.near, blocks.far, frozen)
@@ -78,7 +80,7 @@ def test_block_factor_solves_like_dense(frames, n):
     assert kernel.factor_blocks(blocks.diag, blocks.near, blocks.far) == 0
     x = blocks.solve(rhs)
     expected = np.linalg.solve(dense, rhs.ravel())
-    np.testing.assert_allclose(x.ravel(), expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+    np.testing.assert_allclose(x.ravel(), expected, rtol=0, atol=tolerance * np.abs(expected).max())
     assert np.all(x.reshape(-1)[frozen] == 0.0)
 
 
