@@ -14,7 +14,7 @@ TeacherTargets (same human scaling and grounding) at the same calibrated body po
 
 Prints robot-frames/s for the teacher and both baselines, the ratios, keypoint errors, the
 whole-registry throughput with one process per core, and the minutes to label the shared Bandai
-Namco corpus. Teacher times are the best of three solves after a warm-up (compiled kernels).
+Namco corpus. Every time is the best of three runs; the teacher's follow a warm-up solve (compiled kernels).
 """
 
 from __future__ import annotations
@@ -132,8 +132,8 @@ def main() -> None:
             targets = build_targets(clip, robot)
             solver = TeacherSolver(robot)
             solver.solve(targets)  # warm-up: compiled kernels, caches
-            # Best of 3: this machine's other load only ever adds time (the baseline's
-            # per-frame loop averages itself over many frames).
+            # Best of 3 for every method: this machine's other load only ever adds time, and
+            # one sample of the baseline against the teacher's best would favour the teacher.
             secs = []
             for _ in range(3):
                 start = time.perf_counter()
@@ -143,9 +143,9 @@ def main() -> None:
             t_frames += clip.num_frames
             count = min(args.baseline_frames, clip.num_frames)
             for variant in b_secs:
-                secs_b, errs = gmr_style_baseline(robot, targets, count, variant)
-                b_secs[variant] += secs_b
-                b_errs[variant].append(errs)
+                runs = [gmr_style_baseline(robot, targets, count, variant) for _ in range(3)]
+                b_secs[variant] += min(secs_b for secs_b, _ in runs)
+                b_errs[variant].append(runs[0][1])  # deterministic: the same errors every run
             b_frames += count
             t_errs.append(traj.keypoint_error_m[:count])
         rate = t_frames / t_secs
