@@ -42,6 +42,13 @@ def cli():  # noqa: ANN201 - our group with view/render registered (main.py regi
     return group
 
 
+def _per_frame(data: dict, entity: str, column: str) -> np.ndarray:
+    rows = []
+    for batch in data[entity]["batches"]:
+        rows += zip(batch.column("frame").cast(pa.int64()).to_pylist(), batch.column(column).to_pylist())
+    return np.array([value for _, value in sorted(rows)], dtype=float)
+
+
 def test_h5_grid_has_every_robot_link_and_curves(viz_files: VizFiles, tmp_path: Path) -> None:
     out = tmp_path / "run.rrd"
     result = CliRunner().invoke(cli(), ["view", str(viz_files.robots_h5), "--save", str(out)])
@@ -85,20 +92,9 @@ def test_link_transforms_are_the_fk(viz_files: VizFiles, tmp_path: Path) -> None
     robot, traj = get_robot("unitree_g1"), trajs["unitree_g1"]
     pos, _ = robot.fk(traj.root_pos, traj.root_quat_wxyz, traj.dof_pos, all_bodies=True)
     body = robot.tree.body_id("pelvis")
-    rows = []
-    for batch in data["/world/robots/unitree_g1/pelvis"]["batches"]:
-        rows += zip(batch.column("frame").cast(pa.int64()).to_pylist(),
-                    batch.column("Transform3D:translation").to_pylist())
-    rows.sort()
-    np.testing.assert_allclose(np.array([r[1][0] for r in rows]), pos[:, body], atol=1e-5)
+    translations = _per_frame(data, "/world/robots/unitree_g1/pelvis", "Transform3D:translation")
+    np.testing.assert_allclose(translations[:, 0], pos[:, body], atol=1e-5)
     assert not [e for e in data if e.startswith("/world/robots/fourier_gr2")]  # only the chosen robot
-
-
-def _per_frame(data: dict, entity: str, column: str) -> np.ndarray:
-    rows = []
-    for batch in data[entity]["batches"]:
-        rows += zip(batch.column("frame").cast(pa.int64()).to_pylist(), batch.column(column).to_pylist())
-    return np.array([value for _, value in sorted(rows)], dtype=float)
 
 
 def test_tracked_box_holds_every_subject_in_every_frame(viz_files: VizFiles, tmp_path: Path) -> None:
