@@ -276,6 +276,123 @@ def _accumulate_root(jac, res, rot_res, w_p, w_r, with_rot, x, root_pos, cols, c
 
 
 @numba.njit(cache=True, nogil=True)
+def _frame_scratch(nb, ndof):
+    """Work arrays of ``_evaluate_frame``, allocated once per kernel call."""
+    n = 6 + ndof
+    return (np.empty((nb, 3)), np.empty((nb, 3, 3)), np.zeros((max(ndof, 1), 3)), np.zeros((max(ndof, 1), 3)),
+            np.empty(max(ndof, 1)), np.empty((6, n)), np.empty(3), np.empty(3), np.empty((3, 3)), np.empty(3))
+
+
+@numba.njit(cache=True, nogil=True)
+def _evaluate_frame(build, t, parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
+                    joint_ref, root_body, column_ptr, columns, root_p_t, root_r_t, dof_t, map_ids, points, w_pos,
+                    w_rot, target_pos, target_rot, foot_ids, foot_points, planted, ground_w, ground_margin, contact_w,
+                    posture_w, posture, scratch, hess_t, grad_t, foot_pos_t, foot_jxy_t):
+    """One frame of ``evaluate_frames``: the state (root_p_t, root_r_t, dof_t) against target
+    frame t. Returns (cost, keypoint error); fills foot_pos_t and, as build asks, grad_t,
+    foot_jxy_t and hess_t (upper triangle)."""
+    bpos, brot, axis_w, anchor_w, qrel, jac, x, res, err, rot_res = scratch
+    ndof = joint_ref.shape[0]
+    n = 6 + ndof
+    num_mapped = map_ids.shape[0]
+    for k in range(ndof):
+        qrel[k] = dof_t[k] - joint_ref[k]
+    _frame_fk(parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
+              root_body, root_p_t, root_r_t, qrel, bpos, brot, axis_w, anchor_w)
+    root_pos = bpos[root_body]
+    total = 0.0
+    kp = 0.0
+    with_hess = build == 2
+    if build:
+        grad_t[:] = 0.0
+        if with_hess:
+            hess_t[:, :] = 0.0
+    for m in range(num_mapped):
+        b = map_ids[m]
+        for i in range(3):
+            x[i] = bpos[b, i] + brot[b, i, 0] * points[m, 0] + brot[b, i, 1] * points[m, 1] \
+                + brot[b, i, 2] * points[m, 2]
+            res[i] = x[i] - target_pos[t, m, i]
+        sq = res[0] * res[0] + res[1] * res[1] + res[2] * res[2]
+        kp += np.sqrt(sq)
+        total += w_pos[m] * sq
+        # rotation residual log(R_b R*^T)
+        for i in range(3):
+            for j in range(3):
+                err[i, j] = brot[b, i, 0] * target_rot[t, m, j, 0] + brot[b, i, 1] * target_rot[t, m, j, 1] \
+                    + brot[b, i, 2] * target_rot[t, m, j, 2]
+        _log_so3(err, rot_res)
+        total += w_rot[m] * (rot_res[0] ** 2 + rot_res[1] ** 2 + rot_res[2] ** 2)
+        if build:
+            c0, c1 = column_ptr[m], column_ptr[m + 1]
+            # A point below the root: its first six columns are the root's (compile_tree),
+            # handled in closed form; the generic loops below see the joint columns only.
+            rooted = c1 - c0 >= 6 and columns[c0] == 0 and columns[c0 + 5] == 5
+            if rooted:
+                c0 += 6
+            _point_jacobian(x, root_pos, columns, c0, c1, joint_hinge, axis_w, anchor_w, jac)
+            if w_rot[m] > 0.0:
+                for c in range(c0, c1):  # rotation rows 3..5 of the same columns
+                    col = columns[c]
+                    out = c - c0
+                    if col < 3:
+                        jac[3, out], jac[4, out], jac[5, out] = 0.0, 0.0, 0.0
+                    elif col < 6:
+                        for i in range(3):
+                            jac[3 + i, out] = 1.0 if i == col - 3 else 0.0
+                    else:
+                        k = col - 6
+                        for i in range(3):
+                            jac[3 + i, out] = axis_w[k, i] if joint_hinge[k] else 0.0
+                _accumulate_pose(jac, res, rot_res, w_pos[m], w_rot[m], columns, c0, c1, hess_t, grad_t,
+                                 with_hess)
+            else:
+                _accumulate(jac, res, w_pos[m], columns, c0, c1, hess_t, grad_t, with_hess)
+            if rooted:
+                _accumulate_root(jac, res, rot_res, w_pos[m], w_rot[m], w_rot[m] > 0.0, x, root_pos, columns,
+                                 c0, c1, hess_t, grad_t, with_hess)
+    for f in range(foot_ids.shape[0]):
+        b = foot_ids[f]
+        for i in range(3):
+            x[i] = bpos[b, i] + brot[b, i, 0] * foot_points[f, 0] + brot[b, i, 1] * foot_points[f, 1] \
+                + brot[b, i, 2] * foot_points[f, 2]
+        foot_pos_t[f, 0], foot_pos_t[f, 1], foot_pos_t[f, 2] = x[0], x[1], x[2]
+        z = x[2]
+        wz = (ground_w if z < 0.0 else 0.0) + (contact_w if planted[t, f] else 0.0)
+        total += wz * z * z
+        # The ground penalty switches on at z = 0: a Gauss-Newton model that leaves it out for
+        # points just above the ground lets a step push them through, and LM rejects it. So
+        # the model (not the cost) already holds points within ground_margin (metres) of it.
+        wz_model = (ground_w if z < ground_margin else 0.0) + (contact_w if planted[t, f] else 0.0)
+        if build:
+            c0, c1 = column_ptr[num_mapped + f], column_ptr[num_mapped + f + 1]
+            _point_jacobian(x, root_pos, columns, c0, c1, joint_hinge, axis_w, anchor_w, jac)
+            for c in range(n):
+                foot_jxy_t[f, 0, c] = 0.0
+                foot_jxy_t[f, 1, c] = 0.0
+            for c in range(c0, c1):
+                col = columns[c]
+                foot_jxy_t[f, 0, col] = jac[0, c - c0]
+                foot_jxy_t[f, 1, col] = jac[1, c - c0]
+            if wz_model > 0.0:
+                for a in range(c0, c1):
+                    ca = columns[a]
+                    grad_t[ca] += wz * jac[2, a - c0] * z
+                    if not with_hess:
+                        continue
+                    for bb in range(a, c1):
+                        hess_t[ca, columns[bb]] += wz_model * jac[2, a - c0] * jac[2, bb - c0]
+    for k in range(ndof):
+        d = dof_t[k] - posture[k]
+        total += posture_w * d * d
+        if build:
+            grad_t[6 + k] += posture_w * d
+            if with_hess:
+                hess_t[6 + k, 6 + k] += posture_w
+    return total, kp / max(num_mapped, 1)
+
+
+@numba.njit(cache=True, nogil=True)
 def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
                     joint_ref, root_body, column_ptr, columns,
                     root_p, root_r, dof, map_ids, points, w_pos, w_rot, target_pos, target_rot,
@@ -286,117 +403,13 @@ def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, j
     triangle). cost (T,), foot_pos (T,4,3: world toe/heel points) and keypoint_error (T,) are
     overwritten; hess (T,n,n), grad (T,n), foot_jxy (T,4,2,n) are zeroed here when they are built.
     """
-    frames = root_p.shape[0]
-    nb, ndof = parent.shape[0], joint_ref.shape[0]
-    n = 6 + ndof
-    num_mapped = map_ids.shape[0]
-    bpos = np.empty((nb, 3))
-    brot = np.empty((nb, 3, 3))
-    axis_w = np.zeros((max(ndof, 1), 3))
-    anchor_w = np.zeros((max(ndof, 1), 3))
-    qrel = np.empty(max(ndof, 1))
-    jac = np.empty((6, n))  # rows 0-2 position, 3-5 rotation
-    x = np.empty(3)
-    res = np.empty(3)
-    err = np.empty((3, 3))
-    rot_res = np.empty(3)
-    for t in range(frames):
-        for k in range(ndof):
-            qrel[k] = dof[t, k] - joint_ref[k]
-        _frame_fk(parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
-                  root_body, root_p[t], root_r[t], qrel, bpos, brot, axis_w, anchor_w)
-        root_pos = bpos[root_body]
-        total = 0.0
-        kp = 0.0
-        with_hess = build == 2
-        if build:
-            grad[t, :] = 0.0
-            if with_hess:
-                hess[t, :, :] = 0.0
-        for m in range(num_mapped):
-            b = map_ids[m]
-            for i in range(3):
-                x[i] = bpos[b, i] + brot[b, i, 0] * points[m, 0] + brot[b, i, 1] * points[m, 1] \
-                    + brot[b, i, 2] * points[m, 2]
-                res[i] = x[i] - target_pos[t, m, i]
-            sq = res[0] * res[0] + res[1] * res[1] + res[2] * res[2]
-            kp += np.sqrt(sq)
-            total += w_pos[m] * sq
-            # rotation residual log(R_b R*^T)
-            for i in range(3):
-                for j in range(3):
-                    err[i, j] = brot[b, i, 0] * target_rot[t, m, j, 0] + brot[b, i, 1] * target_rot[t, m, j, 1] \
-                        + brot[b, i, 2] * target_rot[t, m, j, 2]
-            _log_so3(err, rot_res)
-            total += w_rot[m] * (rot_res[0] ** 2 + rot_res[1] ** 2 + rot_res[2] ** 2)
-            if build:
-                c0, c1 = column_ptr[m], column_ptr[m + 1]
-                # A point below the root: its first six columns are the root's (compile_tree),
-                # handled in closed form; the generic loops below see the joint columns only.
-                rooted = c1 - c0 >= 6 and columns[c0] == 0 and columns[c0 + 5] == 5
-                if rooted:
-                    c0 += 6
-                _point_jacobian(x, root_pos, columns, c0, c1, joint_hinge, axis_w, anchor_w, jac)
-                if w_rot[m] > 0.0:
-                    for c in range(c0, c1):  # rotation rows 3..5 of the same columns
-                        col = columns[c]
-                        out = c - c0
-                        if col < 3:
-                            jac[3, out], jac[4, out], jac[5, out] = 0.0, 0.0, 0.0
-                        elif col < 6:
-                            for i in range(3):
-                                jac[3 + i, out] = 1.0 if i == col - 3 else 0.0
-                        else:
-                            k = col - 6
-                            for i in range(3):
-                                jac[3 + i, out] = axis_w[k, i] if joint_hinge[k] else 0.0
-                    _accumulate_pose(jac, res, rot_res, w_pos[m], w_rot[m], columns, c0, c1, hess[t], grad[t],
-                                     with_hess)
-                else:
-                    _accumulate(jac, res, w_pos[m], columns, c0, c1, hess[t], grad[t], with_hess)
-                if rooted:
-                    _accumulate_root(jac, res, rot_res, w_pos[m], w_rot[m], w_rot[m] > 0.0, x, root_pos, columns,
-                                     c0, c1, hess[t], grad[t], with_hess)
-        keypoint_error[t] = kp / max(num_mapped, 1)
-        for f in range(foot_ids.shape[0]):
-            b = foot_ids[f]
-            for i in range(3):
-                x[i] = bpos[b, i] + brot[b, i, 0] * foot_points[f, 0] + brot[b, i, 1] * foot_points[f, 1] \
-                    + brot[b, i, 2] * foot_points[f, 2]
-            foot_pos[t, f, 0], foot_pos[t, f, 1], foot_pos[t, f, 2] = x[0], x[1], x[2]
-            z = x[2]
-            wz = (ground_w if z < 0.0 else 0.0) + (contact_w if planted[t, f] else 0.0)
-            total += wz * z * z
-            # The ground penalty switches on at z = 0: a Gauss-Newton model that leaves it out for
-            # points just above the ground lets a step push them through, and LM rejects it. So
-            # the model (not the cost) already holds points within ground_margin (metres) of it.
-            wz_model = (ground_w if z < ground_margin else 0.0) + (contact_w if planted[t, f] else 0.0)
-            if build:
-                c0, c1 = column_ptr[num_mapped + f], column_ptr[num_mapped + f + 1]
-                _point_jacobian(x, root_pos, columns, c0, c1, joint_hinge, axis_w, anchor_w, jac)
-                for c in range(n):
-                    foot_jxy[t, f, 0, c] = 0.0
-                    foot_jxy[t, f, 1, c] = 0.0
-                for c in range(c0, c1):
-                    col = columns[c]
-                    foot_jxy[t, f, 0, col] = jac[0, c - c0]
-                    foot_jxy[t, f, 1, col] = jac[1, c - c0]
-                if wz_model > 0.0:
-                    for a in range(c0, c1):
-                        ca = columns[a]
-                        grad[t, ca] += wz * jac[2, a - c0] * z
-                        if not with_hess:
-                            continue
-                        for bb in range(a, c1):
-                            hess[t, ca, columns[bb]] += wz_model * jac[2, a - c0] * jac[2, bb - c0]
-        for k in range(ndof):
-            d = dof[t, k] - posture[k]
-            total += posture_w * d * d
-            if build:
-                grad[t, 6 + k] += posture_w * d
-                if with_hess:
-                    hess[t, 6 + k, 6 + k] += posture_w
-        cost[t] = total
+    scratch = _frame_scratch(parent.shape[0], joint_ref.shape[0])
+    for t in range(root_p.shape[0]):
+        cost[t], keypoint_error[t] = _evaluate_frame(
+            build, t, parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
+            joint_ref, root_body, column_ptr, columns, root_p[t], root_r[t], dof[t], map_ids, points, w_pos, w_rot,
+            target_pos, target_rot, foot_ids, foot_points, planted, ground_w, ground_margin, contact_w, posture_w,
+            posture, scratch, hess[t], grad[t], foot_pos[t], foot_jxy[t])
 
 
 @numba.njit(cache=True, nogil=True)
@@ -626,59 +639,170 @@ def solve_frame_blocks(hess, grad, damping, floor, frozen, solved, delta):
     GFLOP/s frame by frame; the same operations on FRAME_CHUNK frames at once (frame index
     innermost) are long, independent vector loops."""
     frames, m = hess.shape[0], solved.shape[0]
-    a = np.empty((m, m, FRAME_CHUNK))  # lower triangle a[i, j, f], i >= j, of chunk frame f
+    a = np.empty((m, m, FRAME_CHUNK))
     b = np.empty((m, FRAME_CHUNK))
     ok = np.empty(FRAME_CHUNK, dtype=np.bool_)
     for start in range(0, frames, FRAME_CHUNK):
+        stop = min(frames, start + FRAME_CHUNK)
+        _solve_chunk(hess[start:stop], grad[start:stop], damping[start:stop], floor, frozen[start:stop], solved,
+                     delta[start:stop], a, b, ok)
+
+
+@numba.njit(cache=True, nogil=True, fastmath=REASSOCIATE)
+def _solve_chunk(hess, grad, damping, floor, frozen, solved, delta, a, b, ok):
+    """``solve_frame_blocks`` for a chunk of frames, with its work arrays: a (m, m, >= chunk)
+    holds the lower triangles a[i, j, f], i >= j, b (m, >= chunk) the steps."""
+    count, m = hess.shape[0], solved.shape[0]
+    for f in range(count):
+        h, held = hess[f], frozen[f]
+        ok[f] = True
+        for j in range(m):  # column j of the lower triangle = row sj of hess's upper one
+            sj = solved[j]
+            source = h[sj]
+            if held[sj]:  # decoupled: identity row and column, zero right-hand side
+                for i in range(j + 1, m):
+                    a[i, j, f] = 0.0
+                a[j, j, f] = 1.0
+                b[j, f] = 0.0
+                continue
+            for i in range(j + 1, m):
+                si = solved[i]
+                a[i, j, f] = 0.0 if held[si] else source[si]
+            a[j, j, f] = source[sj] * (1.0 + damping[f]) + floor[sj]
+            b[j, f] = -grad[f, sj]
+    for j in range(m):  # Cholesky, lower, in place
+        for i in range(j, m):
+            for k in range(j):
+                for f in range(count):
+                    a[i, j, f] -= a[i, k, f] * a[j, k, f]
+            if i == j:
+                for f in range(count):
+                    if not a[j, j, f] > 0.0:
+                        ok[f] = False
+                        a[j, j, f] = 1.0
+                    a[j, j, f] = np.sqrt(a[j, j, f])
+            else:
+                for f in range(count):
+                    a[i, j, f] /= a[j, j, f]
+    for i in range(m):  # L z = b
+        for k in range(i):
+            for f in range(count):
+                b[i, f] -= a[i, k, f] * b[k, f]
+        for f in range(count):
+            b[i, f] /= a[i, i, f]
+    for i in range(m - 1, -1, -1):  # L^T x = z
+        for k in range(i + 1, m):
+            for f in range(count):
+                b[i, f] -= a[k, i, f] * b[k, f]
+        for f in range(count):
+            b[i, f] /= a[i, i, f]
+    for f in range(count):
+        for c in range(delta.shape[1]):
+            delta[f, c] = 0.0
+        if ok[f]:
+            for i in range(m):
+                delta[f, solved[i]] = b[i, f]
+
+
+@numba.njit(cache=True, nogil=True)
+def _exp_so3_left(w, rot, out):
+    """out = exp([w]x) rot (Rodrigues). The per-frame steps below run inside one compiled loop;
+    geometry.so3_exp (scipy) would mean a return to Python per step."""
+    theta2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+    if theta2 < 1e-16:  # series: sin(t)/t = 1 - t^2/6, (1 - cos t)/t^2 = 1/2 - t^2/24 (to double precision here)
+        s, c1 = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0
+    else:
+        theta = np.sqrt(theta2)
+        s, c1 = np.sin(theta) / theta, (1.0 - np.cos(theta)) / theta2
+    wx, wy, wz = w[0], w[1], w[2]
+    e00, e11, e22 = 1.0 - c1 * (wy * wy + wz * wz), 1.0 - c1 * (wx * wx + wz * wz), 1.0 - c1 * (wx * wx + wy * wy)
+    e01, e10 = -s * wz + c1 * wx * wy, s * wz + c1 * wx * wy
+    e02, e20 = s * wy + c1 * wx * wz, -s * wy + c1 * wx * wz
+    e12, e21 = -s * wx + c1 * wy * wz, s * wx + c1 * wy * wz
+    for j in range(3):
+        r0, r1, r2 = rot[0, j], rot[1, j], rot[2, j]
+        out[0, j] = e00 * r0 + e01 * r1 + e02 * r2
+        out[1, j] = e10 * r0 + e11 * r1 + e12 * r2
+        out[2, j] = e20 * r0 + e21 * r1 + e22 * r2
+
+
+@numba.njit(cache=True, nogil=True)
+def per_frame_steps(steps, rows, parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis,
+                    joint_anchor, joint_ref, root_body, column_ptr, columns, root_p, root_r, dof, map_ids, points,
+                    w_pos, w_rot, target_pos, target_rot, foot_ids, foot_points, planted, ground_w, ground_margin,
+                    contact_w, posture_w, posture, lower, upper, solved, floor, initial_damping, cost):
+    """``steps`` Levenberg-Marquardt steps of every state row on its own (per-frame terms only),
+    in place: row i (root_p[i], root_r[i], dof[i]) tracks target frame rows[i]. A step is
+    accepted where it lowers the frame's cost (damping / 3, else x 10); joints at a limit whose
+    descent direction points outward are held; cost[i] ends as the row's final cost.
+
+    Why one kernel: this is the solver's frame-by-frame start and its re-solves of frames that
+    jumped IK branch (a few frames at a time, where the calls back and forth through Python cost
+    more than the work). FRAME_CHUNK frames advance together: their matrices stay in cache and
+    their damped solves run batched (``_solve_chunk``). A trial step's evaluation also builds
+    the normal matrix it will need if accepted, so no step evaluates a state twice."""
+    frames, ndof = root_p.shape[0], joint_ref.shape[0]
+    n = 6 + ndof
+    m = solved.shape[0]
+    scratch = _frame_scratch(parent.shape[0], ndof)
+    chunk = max(1, min(FRAME_CHUNK, frames))  # a re-solve of a few frames allocates (and page-faults) little
+    hess = np.empty((chunk, n, n))
+    grad = np.empty((chunk, n))
+    trial_hess = np.empty((n, n))
+    trial_grad = np.empty(n)
+    foot_pos = np.empty((foot_ids.shape[0], 3))
+    foot_jxy = np.empty((foot_ids.shape[0], 2, n))
+    delta = np.empty((chunk, n))
+    frozen = np.zeros((chunk, n), dtype=np.bool_)
+    damping = np.empty(chunk)
+    a = np.empty((m, m, chunk))
+    b = np.empty((m, chunk))
+    ok = np.empty(chunk, dtype=np.bool_)
+    trial_p = np.empty(3)
+    trial_r = np.empty((3, 3))
+    trial_q = np.empty(max(ndof, 1))
+    for start in range(0, frames, FRAME_CHUNK):
         count = min(FRAME_CHUNK, frames - start)
         for f in range(count):
-            t = start + f
-            h, held = hess[t], frozen[t]
-            ok[f] = True
-            for j in range(m):  # column j of the lower triangle = row sj of hess's upper one
-                sj = solved[j]
-                source = h[sj]
-                if held[sj]:  # decoupled: identity row and column, zero right-hand side
-                    for i in range(j + 1, m):
-                        a[i, j, f] = 0.0
-                    a[j, j, f] = 1.0
-                    b[j, f] = 0.0
-                    continue
-                for i in range(j + 1, m):
-                    si = solved[i]
-                    a[i, j, f] = 0.0 if held[si] else source[si]
-                a[j, j, f] = source[sj] * (1.0 + damping[t]) + floor[sj]
-                b[j, f] = -grad[t, sj]
-        for j in range(m):  # Cholesky, lower, in place
-            for i in range(j, m):
-                for k in range(j):
-                    for f in range(count):
-                        a[i, j, f] -= a[i, k, f] * a[j, k, f]
-                if i == j:
-                    for f in range(count):
-                        if not a[j, j, f] > 0.0:
-                            ok[f] = False
-                            a[j, j, f] = 1.0
-                        a[j, j, f] = np.sqrt(a[j, j, f])
+            i = start + f
+            cost[i], _ = _evaluate_frame(
+                2, rows[i], parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis,
+                joint_anchor, joint_ref, root_body, column_ptr, columns, root_p[i], root_r[i], dof[i], map_ids,
+                points, w_pos, w_rot, target_pos, target_rot, foot_ids, foot_points, planted, ground_w,
+                ground_margin, contact_w, posture_w, posture, scratch, hess[f], grad[f], foot_pos, foot_jxy)
+            damping[f] = initial_damping
+        for step in range(steps):
+            for f in range(count):
+                i = start + f
+                for k in range(ndof):
+                    g = grad[f, 6 + k]
+                    frozen[f, 6 + k] = ((dof[i, k] <= lower[k] + 1e-9 and g > 0.0)
+                                        or (dof[i, k] >= upper[k] - 1e-9 and g < 0.0))
+            _solve_chunk(hess[:count], grad[:count], damping[:count], floor, frozen[:count], solved, delta[:count],
+                         a, b, ok)
+            build = 2 if step + 1 < steps else 0  # the last trial's matrix would not be used
+            for f in range(count):
+                i = start + f
+                for c in range(3):
+                    trial_p[c] = root_p[i, c] + delta[f, c]
+                _exp_so3_left(delta[f, 3:6], root_r[i], trial_r)
+                for k in range(ndof):
+                    trial_q[k] = min(max(dof[i, k] + delta[f, 6 + k], lower[k]), upper[k])
+                trial_cost, _ = _evaluate_frame(
+                    build, rows[i], parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis,
+                    joint_anchor, joint_ref, root_body, column_ptr, columns, trial_p, trial_r, trial_q, map_ids,
+                    points, w_pos, w_rot, target_pos, target_rot, foot_ids, foot_points, planted, ground_w,
+                    ground_margin, contact_w, posture_w, posture, scratch, trial_hess, trial_grad, foot_pos,
+                    foot_jxy)
+                if trial_cost < cost[i]:
+                    cost[i] = trial_cost
+                    root_p[i, :] = trial_p
+                    root_r[i, :, :] = trial_r
+                    for k in range(ndof):
+                        dof[i, k] = trial_q[k]
+                    if build:
+                        hess[f, :, :] = trial_hess
+                        grad[f, :] = trial_grad
+                    damping[f] = max(damping[f] / 3.0, 1e-7)
                 else:
-                    for f in range(count):
-                        a[i, j, f] /= a[j, j, f]
-        for i in range(m):  # L z = b
-            for k in range(i):
-                for f in range(count):
-                    b[i, f] -= a[i, k, f] * b[k, f]
-            for f in range(count):
-                b[i, f] /= a[i, i, f]
-        for i in range(m - 1, -1, -1):  # L^T x = z
-            for k in range(i + 1, m):
-                for f in range(count):
-                    b[i, f] -= a[k, i, f] * b[k, f]
-            for f in range(count):
-                b[i, f] /= a[i, i, f]
-        for f in range(count):
-            t = start + f
-            for c in range(delta.shape[1]):
-                delta[t, c] = 0.0
-            if ok[f]:
-                for i in range(m):
-                    delta[t, solved[i]] = b[i, f]
+                    damping[f] *= 10.0

@@ -32,7 +32,7 @@ neighbour's joints only where the frame's own cost stays within 5 %.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from threadpoolctl import ThreadpoolController
@@ -270,34 +270,27 @@ class TeacherSolver:
                            system.diag, system.near, system.far)
         return system
 
-    def _per_frame_start(self, targets: TeacherTargets, p, rot, q, work, steps: int | None = None):
+    def _per_frame_start(self, targets: TeacherTargets, p, rot, q, steps: int | None = None,
+                         rows: np.ndarray | None = None):
         """A few Levenberg-Marquardt steps of every frame on its own (per-frame terms only: no
-        smoothness, no sliding), accepted frame by frame. Each costs one dense n x n solve per
-        frame instead of a factorisation of the coupled matrix, and brings every frame close to
-        its own IK optimum, so the coupled solve that follows starts near the answer."""
-        cfg = self.config
-        frames = len(p)
-        damping = np.full(frames, cfg.initial_damping)
-        delta = np.zeros((frames, self.n))
-        for _ in range(cfg.per_frame_steps if steps is None else steps):
-            self._frame_terms(targets, p, rot, q, HESSIAN, work)
-            cost = work["cost"].copy()
-            frozen = self._at_limit(work["grad"], q)
-            kernel.solve_frame_blocks(work["hess"], work["grad"], damping, self.absolute_damping, frozen,
-                                     self.solved, delta)
-            cand_p, cand_rot, cand_q = self._step(p, rot, q, delta)
-            self._frame_terms(targets, cand_p, cand_rot, cand_q, COST, work)
-            better = work["cost"] < cost
-            p = np.where(better[:, None], cand_p, p)
-            rot = np.where(better[:, None, None], cand_rot, rot)
-            q = np.where(better[:, None], cand_q, q)
-            damping = np.where(better, np.maximum(damping / 3.0, 1e-7), damping * 10.0)
-        return p, rot, q
-
-    def _frame_costs(self, targets: TeacherTargets, p, rot, q, work: dict[str, np.ndarray] | None = None) -> np.ndarray:
-        work = work if work is not None else self._workspace(len(p))
-        self._frame_terms(targets, p, rot, q, COST, work)
-        return work["cost"].copy()
+        smoothness, no sliding), accepted frame by frame (``kernel.per_frame_steps``). Each costs
+        one dense n x n solve per frame instead of a factorisation of the coupled matrix, and
+        brings every frame close to its own IK optimum, so the coupled solve that follows starts
+        near the answer. State row i tracks target frame rows[i] (default: frame i). Returns the
+        new state and each row's cost."""
+        cfg, c = self.config, self.compiled
+        p, rot, q = (np.ascontiguousarray(a, dtype=float) for a in (p, rot, q))  # updated in place
+        rows = np.arange(len(p), dtype=np.int64) if rows is None else np.asarray(rows, dtype=np.int64)
+        planted = np.repeat(targets.contacts, 2, axis=1)
+        cost = np.empty(len(p))
+        kernel.per_frame_steps(
+            cfg.per_frame_steps if steps is None else steps, rows, c.parent, c.body_pos, c.body_rot, c.joint_start,
+            c.joint_end, c.joint_hinge, c.joint_axis, c.joint_anchor, c.joint_ref, c.root_body, c.column_ptr,
+            c.columns, p, rot, q, self.robot.map_body_ids, self.tracked_points, self.w_pos, self.w_rot,
+            targets.positions, targets.rotations, self.foot_ids, self.foot_points, planted, cfg.ground_weight,
+            cfg.ground_model_margin, cfg.contact_height_weight, cfg.posture_weight, self.posture, self.lower,
+            self.upper, self.solved, self.absolute_damping, cfg.initial_damping, cost)
+        return p, rot, q, cost
 
     @staticmethod
     def _jumps(q: np.ndarray, limit: float) -> np.ndarray:
@@ -308,7 +301,7 @@ class TeacherSolver:
         around = np.maximum(padded[:-2], padded[2:])
         return np.flatnonzero(((step > limit) & (step > RESEED_SPIKE * around)).any(axis=1))
 
-    def _reseed_jumps(self, targets: TeacherTargets, p, rot, q, work: dict[str, np.ndarray]):
+    def _reseed_jumps(self, targets: TeacherTargets, p, rot, q, costs: np.ndarray):
         """Frames solved on their own can land on different IK branches than their neighbours
         (an arm reaching overhead with the elbow bent either way), and the coupled solve, a
         local method, then keeps the jump. From every jump a front walks forward one frame at
@@ -320,13 +313,11 @@ class TeacherSolver:
         few frames."""
         frames = len(q)
         limit = RESEED_JUMP_RADPS / targets.fps
-        costs = None  # per-frame costs, evaluated (with the solve's workspace) once a jump is found
+        costs = costs.copy()  # each frame's own cost (from the per-frame start), kept current
         for direction in (1, -1) * RESEED_SWEEPS:
             jumps = self._jumps(q, limit)
             if not len(jumps):
                 break
-            if costs is None:
-                costs = self._frame_costs(targets, p, rot, q, work)
             front = jumps + 1 if direction == 1 else jumps  # the frame after (before) each jump
             for _ in range(RESEED_SPAN):
                 front = np.unique(front[(front >= 0) & (front < frames)])
@@ -337,11 +328,7 @@ class TeacherSolver:
                 if not len(front):
                     break
                 seed = q[front - direction]
-                sub = replace(targets, positions=targets.positions[front], rotations=targets.rotations[front],
-                              contacts=targets.contacts[front])
-                cand = self._per_frame_start(sub, p[front].copy(), rot[front].copy(), seed.copy(),
-                                             self._workspace(len(front)), RESEED_STEPS)
-                new = self._frame_costs(sub, *cand)
+                *cand, new = self._per_frame_start(targets, p[front], rot[front], seed.copy(), RESEED_STEPS, front)
                 closer = np.abs(cand[2] - seed).max(axis=1) < np.abs(q[front] - seed).max(axis=1)
                 take = closer & (new <= costs[front] * (1.0 + RESEED_SLACK))
                 idx = front[take]
@@ -398,9 +385,9 @@ class TeacherSolver:
         q = np.clip(q, self.lower, self.upper)
         damping = cfg.initial_damping
         work = self._workspace(len(p))
-        p, rot, q = self._per_frame_start(targets, p, rot, q, work)
+        p, rot, q, costs = self._per_frame_start(targets, p, rot, q)
         if cfg.reseed_jumps:
-            p, rot, q = self._reseed_jumps(targets, p, rot, q, work)
+            p, rot, q = self._reseed_jumps(targets, p, rot, q, costs)
         cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN, work=work)
         have_hessian, fresh = True, False
         factor, frozen, reuses, factorisations, accepted = None, np.zeros(0, dtype=np.int64), 0, 0, 0

@@ -156,6 +156,50 @@ def test_compiled_normal_equations_equal_numpy_jacobians(name):
     np.testing.assert_allclose(work["keypoint_error"], np.linalg.norm(e_pos, axis=-1).mean(axis=1), atol=1e-12)
 
 
+@pytest.mark.parametrize("name", ["unitree_g1", "apptronik_apollo"])
+def test_fused_per_frame_steps_equal_step_by_step(name):
+    """kernel.per_frame_steps (one compiled loop, chunks of frames, trial evaluations that build
+    the next matrix) against the same Levenberg-Marquardt steps done one batch-wide call at a
+    time: evaluate_frames, solve_frame_blocks, geometry.so3_exp, accept per frame. A frame count
+    that is not a multiple of the chunk, a subset of target rows, joints at their limits."""
+    robot = get_robot(name)
+    targets = build_targets(load_motion(WALK_NORMAL), robot)
+    solver = TeacherSolver(robot)
+    rows = np.r_[np.arange(0, kernel.FRAME_CHUNK + 9), [120, 7, 7]].astype(np.int64)
+    p, rot, q = (a[rows] for a in solver._initial_state(targets))
+    q[:, ::3] = solver.upper[::3]  # a third of the joints at their upper limit: the held-joint rule matters
+    steps = 3
+    sub = type(targets)(positions=targets.positions[rows], rotations=targets.rotations[rows],
+                        contacts=targets.contacts[rows], human_positions=targets.human_positions[rows],
+                        segment_scale=targets.segment_scale, fps=targets.fps)
+    work = solver._workspace(len(rows))
+    ref_p, ref_rot, ref_q = p.copy(), rot.copy(), q.copy()
+    damping = np.full(len(rows), solver.config.initial_damping)
+    delta = np.zeros((len(rows), solver.n))
+    for _ in range(steps):
+        solver._frame_terms(sub, ref_p, ref_rot, ref_q, HESSIAN, work)
+        cost = work["cost"].copy()
+        frozen = solver._at_limit(work["grad"], ref_q)
+        kernel.solve_frame_blocks(work["hess"], work["grad"], damping, solver.absolute_damping, frozen,
+                                  solver.solved, delta)
+        trial = solver._step(ref_p, ref_rot, ref_q, delta)
+        solver._frame_terms(sub, *trial, 0, work)
+        better = work["cost"] < cost
+        ref_p, ref_rot, ref_q = (np.where(better.reshape(-1, *[1] * (a.ndim - 1)), t, a)
+                                 for t, a in zip(trial, (ref_p, ref_rot, ref_q)))
+        damping = np.where(better, np.maximum(damping / 3.0, 1e-7), damping * 10.0)
+    solver._frame_terms(sub, ref_p, ref_rot, ref_q, 0, work)
+    ref_cost = work["cost"].copy()
+    out_p, out_rot, out_q, out_cost = solver._per_frame_start(targets, p.copy(), rot.copy(), q.copy(), steps, rows)
+    assert np.abs(out_q - q).max() > 0.1  # the steps moved the joints
+    assert (out_q[:, ::3] == solver.upper[::3]).any()  # ... and held some at the limit
+    np.testing.assert_allclose(out_q, ref_q, atol=1e-9)
+    np.testing.assert_allclose(out_p, ref_p, atol=1e-9)
+    np.testing.assert_allclose(out_rot, ref_rot, atol=1e-9)
+    np.testing.assert_allclose(out_cost, ref_cost, rtol=1e-9)
+    np.testing.assert_array_equal(out_q[-2], out_q[-1])  # the same target row twice: the same answer
+
+
 @pytest.fixture(scope="module")
 def walk():
     return load_motion(WALK_NORMAL)
