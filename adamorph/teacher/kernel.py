@@ -417,37 +417,61 @@ def add_sliding(pairs, planted, weight, foot_pos, foot_jxy, column_ptr, columns,
                 with_hess):
     """Planted-foot sliding xy_c(t+1) - xy_c(t) for each frame pair k in ``pairs`` (both frames
     planted). Adds to hess/grad of both frames (upper triangles) and writes the coupling block
-    next_blocks[k] = -J(t)^T W J(t+1) (matrix parts only with_hess). Only each foot point's own Jacobian columns (CSR entry
-    first_foot + f) are visited. Returns the sliding cost."""
-    n = hess.shape[1]
+    next_blocks[k] = -J(t)^T W J(t+1) (matrix parts only with_hess). Returns the sliding cost.
+
+    Points 2k and 2k+1 (toe and heel of foot k, the solver's layout) lie on one body, so they
+    share their Jacobian columns (CSR entry first_foot + point): the up to four residual rows of
+    a foot (two points x two axes) are summed per matrix entry, so each entry is read and
+    written once per foot, not once per row (those scattered updates are this kernel's cost)."""
     total = 0.0
+    most = column_ptr[first_foot + 1] - column_ptr[first_foot]
+    for f in range(1, foot_pos.shape[1]):
+        most = max(most, column_ptr[first_foot + f + 1] - column_ptr[first_foot + f])
+    rows_next = np.empty((4, most))  # weight * J(t+1) rows of one foot, on its columns
+    rows_this = np.empty((4, most))  # weight * J(t) rows
+    plain_next = np.empty((4, most))  # J(t+1) rows, unweighted
+    plain_this = np.empty((4, most))
     for idx in range(pairs.shape[0]):
         t = pairs[idx]
         blk = next_blocks[idx]
         if with_hess:
             blk[:, :] = 0.0
-        for f in range(foot_pos.shape[1]):
-            if not (planted[t, f] and planted[t + 1, f]):
+        for foot in range(foot_pos.shape[1] // 2):
+            c0, c1 = column_ptr[first_foot + 2 * foot], column_ptr[first_foot + 2 * foot + 1]
+            count = 0
+            for f in range(2 * foot, 2 * foot + 2):
+                if not (planted[t, f] and planted[t + 1, f]):
+                    continue
+                for ax in range(2):
+                    r = foot_pos[t + 1, f, ax] - foot_pos[t, f, ax]
+                    total += weight * r * r
+                    a = foot_jxy[t + 1, f, ax]
+                    b = foot_jxy[t, f, ax]
+                    for ia in range(c0, c1):
+                        i = columns[ia]
+                        ai, bi = weight * a[i], weight * b[i]
+                        grad[t + 1, i] += ai * r
+                        grad[t, i] -= bi * r
+                        rows_next[count, ia - c0], rows_this[count, ia - c0] = ai, bi
+                        plain_next[count, ia - c0], plain_this[count, ia - c0] = a[i], b[i]
+                    count += 1
+            if count == 0 or not with_hess:
                 continue
-            c0, c1 = column_ptr[first_foot + f], column_ptr[first_foot + f + 1]
-            for ax in range(2):
-                r = foot_pos[t + 1, f, ax] - foot_pos[t, f, ax]
-                total += weight * r * r
-                a = foot_jxy[t + 1, f, ax]
-                b = foot_jxy[t, f, ax]
-                for ia in range(c0, c1):
-                    i = columns[ia]
-                    ai, bi = weight * a[i], weight * b[i]
-                    grad[t + 1, i] += ai * r
-                    grad[t, i] -= bi * r
-                    if not with_hess:
-                        continue
-                    for ja in range(c0, c1):
-                        j = columns[ja]
-                        if j >= i:
-                            hess[t + 1, i, j] += ai * a[j]
-                            hess[t, i, j] += bi * b[j]
-                        blk[i, j] -= bi * a[j]
+            for ia in range(c0, c1):
+                i, u = columns[ia], ia - c0
+                upper_next, upper_this = hess[t + 1, i], hess[t, i]
+                coupling = blk[i]
+                for ja in range(c0, c1):
+                    j, v = columns[ja], ja - c0
+                    s_next = s_this = s_cross = 0.0
+                    for row in range(count):
+                        s_next += rows_next[row, u] * plain_next[row, v]
+                        s_this += rows_this[row, u] * plain_this[row, v]
+                        s_cross += rows_this[row, u] * plain_next[row, v]
+                    if j >= i:
+                        upper_next[j] += s_next
+                        upper_this[j] += s_this
+                    coupling[j] -= s_cross
     return total
 
 

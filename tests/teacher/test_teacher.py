@@ -200,6 +200,44 @@ def test_fused_per_frame_steps_equal_step_by_step(name):
     np.testing.assert_array_equal(out_q[-2], out_q[-1])  # the same target row twice: the same answer
 
 
+def test_sliding_terms_equal_dense():
+    """kernel.add_sliding (one pass per foot over toe and heel rows) against the sliding terms
+    built densely: w |xy_c(t+1) - xy_c(t)|^2 for every point planted in both frames."""
+    robot = get_robot("unitree_g1")
+    solver = TeacherSolver(robot)
+    c, first = solver.compiled, len(robot.map_body_ids)
+    rng = np.random.default_rng(5)
+    frames, n, weight = 9, solver.n, 7.0
+    foot_pos = rng.normal(size=(frames, 4, 3))
+    foot_jxy = np.zeros((frames, 4, 2, n))
+    for f in range(4):
+        cols = c.columns[c.column_ptr[first + f]:c.column_ptr[first + f + 1]]
+        foot_jxy[:, f, :, cols] = rng.normal(size=(len(cols), frames, 2))
+    planted = rng.random((frames, 4)) < 0.6
+    planted[2:5] = True
+    planted[5, 1] = planted[6, 1] = False  # a foot on its toe only
+    sliding = planted[1:] & planted[:-1]
+    pairs = np.flatnonzero(sliding.any(axis=1)).astype(np.int64)
+    hess, grad = np.zeros((frames, n, n)), np.zeros((frames, n))
+    blocks = np.full((frames - 1, n, n), np.nan)
+    cost = kernel.add_sliding(pairs, planted, weight, foot_pos, foot_jxy, c.column_ptr, c.columns, first, hess, grad,
+                              blocks, True)
+    full_hess, full_grad, expected_cost = np.zeros((frames * n, frames * n)), np.zeros(frames * n), 0.0
+    for t, f, ax in zip(*np.nonzero(sliding[:, :, None] & np.ones(2, dtype=bool))):
+        row = np.zeros(frames * n)
+        row[(t + 1) * n:(t + 2) * n], row[t * n:(t + 1) * n] = foot_jxy[t + 1, f, ax], -foot_jxy[t, f, ax]
+        r = foot_pos[t + 1, f, ax] - foot_pos[t, f, ax]
+        full_hess += weight * np.outer(row, row)
+        full_grad += weight * r * row
+        expected_cost += weight * r * r
+    assert len(pairs) >= 4 and cost == pytest.approx(expected_cost, rel=1e-12)
+    np.testing.assert_allclose(grad, full_grad.reshape(frames, n), atol=1e-12)
+    for t in range(frames):
+        np.testing.assert_allclose(hess[t], np.triu(full_hess[t * n:(t + 1) * n, t * n:(t + 1) * n]), atol=1e-12)
+    for k, t in enumerate(pairs):
+        np.testing.assert_allclose(blocks[k], full_hess[t * n:(t + 1) * n, (t + 1) * n:(t + 2) * n], atol=1e-12)
+
+
 @pytest.fixture(scope="module")
 def walk():
     return load_motion(WALK_NORMAL)
