@@ -830,3 +830,54 @@ def per_frame_steps(steps, rows, parent, body_pos, body_rot, joint_start, joint_
                     damping[f] = max(damping[f] / 3.0, 1e-7)
                 else:
                     damping[f] *= 10.0
+
+
+@numba.njit(cache=True, nogil=True)
+def step_states(root_p, root_r, dof, delta, scale, lower, upper, out_p, out_r, out_q):
+    """The state after a step scale * delta: p + dp, exp(dw) R, q + dq clipped to [lower, upper]
+    (out_* (T, ...) arrays). Compiled for the same reason as ``_exp_so3_left``: the coupled
+    solve takes tens of steps, and scipy's rotation objects cost more than the arithmetic."""
+    w = np.empty(3)
+    for t in range(root_p.shape[0]):
+        for c in range(3):
+            out_p[t, c] = root_p[t, c] + scale * delta[t, c]
+            w[c] = scale * delta[t, 3 + c]
+        _exp_so3_left(w, root_r[t], out_r[t])
+        for k in range(dof.shape[1]):
+            out_q[t, k] = min(max(dof[t, k] + scale * delta[t, 6 + k], lower[k]), upper[k])
+
+
+@numba.njit(cache=True, nogil=True)
+def state_differences(root_p, root_r, dof, pelvis_steps, first, second):
+    """first (T-1, n): the state's steps [p(t+1) - p(t) - pelvis_steps(t), log(R(t+1) R(t)^T)
+    (world frame), q(t+1) - q(t)]; second (T-2, n): the differences of the plain steps (without
+    pelvis_steps, the pelvis target's own steps; zeros for plain steps in both)."""
+    rel = np.empty((3, 3))
+    w = np.empty(3)
+    ndof = dof.shape[1]
+    for t in range(root_p.shape[0] - 1):
+        for c in range(3):
+            first[t, c] = root_p[t + 1, c] - root_p[t, c]
+        for i in range(3):
+            for j in range(3):
+                rel[i, j] = root_r[t + 1, i, 0] * root_r[t, j, 0] + root_r[t + 1, i, 1] * root_r[t, j, 1] \
+                    + root_r[t + 1, i, 2] * root_r[t, j, 2]
+        _log_so3(rel, w)
+        for c in range(3):
+            first[t, 3 + c] = w[c]
+        for k in range(ndof):
+            first[t, 6 + k] = dof[t + 1, k] - dof[t, k]
+    for t in range(root_p.shape[0] - 2):
+        for c in range(first.shape[1]):
+            second[t, c] = first[t + 1, c] - first[t, c]
+    for t in range(root_p.shape[0] - 1):
+        for c in range(3):
+            first[t, c] -= pelvis_steps[t, c]
+
+
+@numba.njit(cache=True, nogil=True)
+def damp_diagonal(diag, scale, floor):
+    """diag[t, i, i] <- diag[t, i, i] * scale + floor[i] for every frame block (Levenberg-Marquardt)."""
+    for t in range(diag.shape[0]):
+        for i in range(diag.shape[1]):
+            diag[t, i, i] = diag[t, i, i] * scale + floor[i]

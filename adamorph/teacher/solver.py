@@ -201,15 +201,20 @@ class TeacherSolver:
         return position, rotation, dof
 
     def _state_differences(self, targets: TeacherTargets, p, rot, q) -> tuple[np.ndarray, np.ndarray]:
-        rel = geo.so3_log(rot[1:] @ np.swapaxes(rot[:-1], -1, -2))  # world-frame angular steps
-        first = np.concatenate([np.diff(p, axis=0), rel, np.diff(q, axis=0)], axis=1)
-        second = np.diff(first, axis=0)
-        if self.config.root_velocity_weight > 0:
-            # The velocity term of the root position follows the pelvis target's steps (the
-            # root-speed term), also where the free joint is elsewhere (T1: on the trunk, whose
-            # own target, the chest, sways more); the acceleration term stays absolute.
-            first[:, 0:3] -= np.diff(targets.positions[:, self.pelvis_target], axis=0)
+        """The smoothness terms' first (T-1, n) and second (T-2, n) state differences (compiled:
+        ``kernel.state_differences``)."""
+        frames = len(p)
+        first, second = np.empty((max(frames - 1, 0), self.n)), np.empty((max(frames - 2, 0), self.n))
+        # The velocity term of the root position follows the pelvis target's steps (the
+        # root-speed term), also where the free joint is elsewhere (T1: on the trunk, whose
+        # own target, the chest, sways more); the acceleration term stays absolute.
+        kernel.state_differences(p, rot, q, self._pelvis_steps(targets), first, second)
         return first, second
+
+    def _pelvis_steps(self, targets: TeacherTargets) -> np.ndarray:
+        if not self.config.root_velocity_weight > 0:
+            return np.zeros((max(len(targets.positions) - 1, 0), 3))
+        return np.ascontiguousarray(np.diff(targets.positions[:, self.pelvis_target], axis=0))
 
     def _workspace(self, frames: int) -> dict[str, np.ndarray]:
         n = self.n
@@ -354,23 +359,21 @@ class TeacherSolver:
         frozen = self._at_limit(grad, q)[:, self.solved]
         frozen = np.flatnonzero(frozen).astype(np.int64)  # flat indices into the solved unknowns
         floor = self.absolute_damping[self.solved]
-        diagonal = np.arange(len(self.solved))
         for _attempt in range(8):
             # Factorised in place: a failed attempt (rare) assembles the matrix again.
             system = self._assemble(work)
             kernel.freeze_variables(system.diag, system.near, system.far, frozen)
-            system.diag[:, diagonal, diagonal] *= 1.0 + damping
-            system.diag[:, diagonal, diagonal] += floor
+            kernel.damp_diagonal(system.diag, 1.0 + damping, floor.astype(system.diag.dtype))
             if kernel.factor_blocks(system.diag, system.near, system.far) == 0:
                 return system, frozen, damping
             damping *= 10.0  # not positive definite: damp more
         return None, frozen, damping
 
-    def _step(self, p, rot, q, delta):
-        p_new = p + delta[:, 0:3]
-        rot_new = geo.so3_exp(delta[:, 3:6]) @ rot
-        q_new = np.clip(q + delta[:, 6:], self.lower, self.upper)
-        return p_new, rot_new, q_new
+    def _step(self, p, rot, q, delta, scale: float = 1.0):
+        """The state after the step scale * delta (joints clipped to their limits)."""
+        out = np.empty_like(p), np.empty_like(rot), np.empty_like(q)
+        kernel.step_states(p, rot, q, delta, scale, self.lower, self.upper, *out)
+        return out
 
     def solve(self, targets: TeacherTargets) -> RobotTrajectory:
         # One BLAS thread: these per-frame matrices are small, and OpenBLAS threads only spin
@@ -419,7 +422,7 @@ class TeacherSolver:
             # saving the cost-only evaluation before them.
             speculate = fresh and accepted + 1 < cfg.fresh_steps
             for scale in (1.0, 0.5, 0.25) if fresh else (1.0,):
-                candidate = self._step(p, rot, q, delta * scale)
+                candidate = self._step(p, rot, q, delta, scale)
                 build = HESSIAN if speculate and scale == 1.0 else COST
                 new_cost, new_grad = self._evaluate(targets, *candidate, build=build, work=work)
                 have_hessian = have_hessian and build == COST  # the blocks in work are the candidate's now
