@@ -881,3 +881,28 @@ def damp_diagonal(diag, scale, floor):
     for t in range(diag.shape[0]):
         for i in range(diag.shape[1]):
             diag[t, i, i] = diag[t, i, i] * scale + floor[i]
+
+
+@numba.njit(cache=True, nogil=True)
+def smoothness(w_v, w_a, first, second, grad, with_grad):
+    """Cost of the velocity / acceleration terms on the state differences first (T-1, n) and
+    second (T-2, n) (``state_differences``), per-unknown weights w_v, w_a (n,); with_grad adds
+    their gradient to grad (T, n)."""
+    total = 0.0
+    n = first.shape[1]
+    for t in range(first.shape[0]):
+        for c in range(n):
+            d = w_v[c] * first[t, c]
+            total += d * first[t, c]
+            if with_grad:
+                grad[t + 1, c] += d
+                grad[t, c] -= d
+    for t in range(second.shape[0]):
+        for c in range(n):
+            d = w_a[c] * second[t, c]
+            total += d * second[t, c]
+            if with_grad:
+                grad[t, c] += d
+                grad[t + 1, c] -= 2.0 * d
+                grad[t + 2, c] += d
+    return total

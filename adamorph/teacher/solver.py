@@ -140,20 +140,6 @@ class _BlockSystem:
         return x
 
 
-def _smoothness_gradient(weights: tuple[np.ndarray, np.ndarray], first: np.ndarray, second: np.ndarray,
-                         grad: np.ndarray) -> float:
-    """Velocity/acceleration terms on the stacked state differences first (T-1, n) and second
-    (T-2, n): adds their gradient to grad (T, n), returns their cost."""
-    w_v, w_a = weights
-    grad[1:] += w_v * first
-    grad[:-1] -= w_v * first
-    if len(second):
-        grad[:-2] += w_a * second
-        grad[1:-1] += -2 * w_a * second
-        grad[2:] += w_a * second
-    return float((w_v * first**2).sum() + (w_a * second**2).sum())
-
-
 class TeacherSolver:
     def __init__(self, robot: Robot, config: TeacherConfig = TeacherConfig(),
                  tracked_points: np.ndarray | None = None):
@@ -240,7 +226,7 @@ class TeacherSolver:
         (build == HESSIAN, see ``_assemble``).
 
         Per-frame terms (tracking, ground, contact height, posture) and planted-foot sliding run
-        in the compiled kernels (``kernel.py``); the smoothness bands are NumPy vector operations.
+        in the compiled kernels (``kernel.py``), and so do the smoothness terms (``kernel.smoothness``).
         """
         cfg, c = self.config, self.compiled
         work = work if work is not None else self._workspace(len(p))
@@ -249,7 +235,7 @@ class TeacherSolver:
         cost = float(work["cost"].sum())
         if not build:
             cost += kernel.sliding_cost(planted, cfg.contact_slide_weight, work["foot_pos"])
-            cost += float((self.w_smooth[0] * first**2).sum() + (self.w_smooth[1] * second**2).sum())
+            cost += kernel.smoothness(*self.w_smooth, first, second, work["grad"], False)
             if self.collisions is not None:
                 cost += self.collisions.evaluate(p, rot, q, None, None)
             return cost, None
@@ -262,7 +248,7 @@ class TeacherSolver:
         if self.collisions is not None:
             cost += self.collisions.evaluate(p, rot, q, work["hess"] if with_hess else None, work["grad"])
         grad = work["grad"].copy()
-        cost += _smoothness_gradient(self.w_smooth, first, second, grad)
+        cost += kernel.smoothness(*self.w_smooth, first, second, grad, True)
         return cost, grad
 
     def _assemble(self, work: dict[str, np.ndarray]) -> _BlockSystem:
@@ -392,6 +378,7 @@ class TeacherSolver:
         if cfg.reseed_jumps:
             p, rot, q = self._reseed_jumps(targets, p, rot, q, costs)
         cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN, work=work)
+        error = work["keypoint_error"].copy()  # per frame, of the current state (the compiled kernel's FK)
         have_hessian, fresh = True, False
         factor, frozen, reuses, factorisations, accepted = None, np.zeros(0, dtype=np.int64), 0, 0, 0
         sunk = False  # a toe/heel point deeper than max_penetration after the last accepted step
@@ -439,6 +426,7 @@ class TeacherSolver:
                 damping *= 4.0  # the model over-reached: damp the next factorisation more
             improvement = (cost - new_cost) / max(cost, 1e-12)
             p, rot, q = candidate
+            error = work["keypoint_error"].copy()  # from the evaluation of the accepted state
             accepted += 1
             # The tolerance is relative to the whole clip's cost, in which one frame's foot
             # pushed into the ground hardly counts (17.6 mm on one frame of GR1T2's walk was
@@ -462,8 +450,6 @@ class TeacherSolver:
             else:
                 cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN if refresh else GRADIENT, work=work)
             have_hessian, fresh = refresh, False
-        self._frame_terms(targets, p, rot, q, COST, work)  # the compiled FK: 3x faster than the NumPy one here
-        error = work["keypoint_error"].copy()
         return RobotTrajectory(
             robot=self.robot.name, fps=targets.fps, root_pos=p, root_quat_wxyz=geo.matrix_to_quat_wxyz(rot),
             dof_pos=q, joint_names=self.robot.joint_names, joint_range=self.robot.joint_ranges.copy(),

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from adamorph import geometry as geo
-from adamorph.metrics import evaluate
+from adamorph.metrics import evaluate, keypoint_error
 from adamorph.motion.load import load_motion
 from adamorph.motion.skeleton import NUM_BODY_JOINTS
 from adamorph.robots.registry import get_robot
@@ -238,6 +238,44 @@ def test_sliding_terms_equal_dense():
         np.testing.assert_allclose(blocks[k], full_hess[t * n:(t + 1) * n, (t + 1) * n:(t + 2) * n], atol=1e-12)
 
 
+def test_compiled_state_helpers_equal_numpy():
+    """The solver's compiled state helpers against NumPy/scipy: a step (exp of the world-frame
+    rotation, joints clipped), the state differences (pelvis-relative velocity, absolute
+    acceleration) and the smoothness cost and gradient (sum of w_v d1^2 + w_a d2^2, gradient
+    D^T W d)."""
+    rng = np.random.default_rng(11)
+    frames, ndof = 7, 5
+    n = 6 + ndof
+    p, q = rng.normal(size=(frames, 3)), rng.uniform(-1, 1, size=(frames, ndof))
+    rot = geo.axis_angle_to_matrix(rng.normal(size=(frames, 3)))
+    delta = rng.normal(scale=0.5, size=(frames, n))
+    delta[0, 3:6] = 1e-10  # the series branch of exp
+    lower, upper = np.full(ndof, -0.8), np.full(ndof, 0.9)
+    out = np.empty_like(p), np.empty_like(rot), np.empty_like(q)
+    kernel.step_states(p, rot, q, delta, 0.5, lower, upper, *out)
+    np.testing.assert_allclose(out[0], p + 0.5 * delta[:, :3], atol=1e-14)
+    np.testing.assert_allclose(out[1], geo.so3_exp(0.5 * delta[:, 3:6]) @ rot, atol=1e-12)
+    np.testing.assert_allclose(out[2], np.clip(q + 0.5 * delta[:, 6:], lower, upper), atol=1e-14)
+
+    pelvis_steps = rng.normal(size=(frames - 1, 3))
+    first, second = np.empty((frames - 1, n)), np.empty((frames - 2, n))
+    kernel.state_differences(p, rot, q, pelvis_steps, first, second)
+    plain = np.concatenate([np.diff(p, axis=0), geo.so3_log(rot[1:] @ np.swapaxes(rot[:-1], -1, -2)),
+                            np.diff(q, axis=0)], axis=1)
+    np.testing.assert_allclose(second, np.diff(plain, axis=0), atol=1e-12)
+    plain[:, :3] -= pelvis_steps
+    np.testing.assert_allclose(first, plain, atol=1e-12)
+
+    w_v, w_a = rng.uniform(0.1, 1, n), rng.uniform(0.1, 1, n)
+    grad = rng.normal(size=(frames, n))
+    start = grad.copy()
+    cost = kernel.smoothness(w_v, w_a, first, second, grad, True)
+    d1, d2 = np.diff(np.eye(frames), axis=0), np.diff(np.eye(frames), n=2, axis=0)
+    assert cost == pytest.approx((w_v * first**2).sum() + (w_a * second**2).sum(), rel=1e-12)
+    np.testing.assert_allclose(grad - start, d1.T @ (w_v * first) + d2.T @ (w_a * second), atol=1e-12)
+    assert kernel.smoothness(w_v, w_a, first, second, grad, False) == pytest.approx(cost, rel=1e-12)
+
+
 @pytest.fixture(scope="module")
 def walk():
     return load_motion(WALK_NORMAL)
@@ -249,6 +287,8 @@ def test_real_walk_quality(walk, name):
     targets = build_targets(walk, robot)
     traj = TeacherSolver(robot).solve(targets)
     metrics = evaluate(walk, robot, traj, targets.contacts, check_self_collision=False)
+    # The solver keeps the per-frame errors of the last accepted state's evaluation.
+    np.testing.assert_allclose(traj.keypoint_error_m, keypoint_error(robot, traj, targets.positions), atol=1e-9)
     assert metrics["limit_violations"] == 0
     assert metrics["keypoint_error_mm"] < 70
     assert metrics["root_speed_pcc"] > 0.95
