@@ -406,8 +406,12 @@ class TeacherSolver:
             # fresh factorisation it falls back to is what the shortened steps failed to beat.
             # While every accepted step gets a fresh factorisation anyway (the first
             # fresh_steps), the full-length trial builds the Gauss-Newton blocks at once,
-            # saving the cost-only evaluation before them.
-            speculate = fresh and accepted + 1 < cfg.fresh_steps
+            # saving the cost-only evaluation before them, unless the model predicts a gain
+            # under the tolerance: the solve then stops after this step (the gain it predicts,
+            # -g.delta, was within a factor 0.5-1 of the actual one on the last steps of the
+            # shipped clips' solves), and the blocks would go unused.
+            predicted_gain = -float(flat_grad @ delta[:, self.solved].ravel()) / max(cost, 1e-12)
+            speculate = fresh and accepted + 1 < cfg.fresh_steps and predicted_gain >= cfg.tolerance
             for scale in (1.0, 0.5, 0.25) if fresh else (1.0,):
                 candidate = self._step(p, rot, q, delta, scale)
                 build = HESSIAN if speculate and scale == 1.0 else COST
