@@ -498,6 +498,7 @@ def fill_blocks(hess, pairs, next_blocks, solved, w_v, w_a, diag, near, far):
     diagonal; far[t] (m,) = the diagonal of A[t, t+2] (acceleration only, so it is all that
     block holds). w_v, w_a: (m,) velocity and acceleration weights of the solved unknowns."""
     frames, m = hess.shape[0], solved.shape[0]
+    prefix = m == 0 or solved[m - 1] == m - 1  # sorted and unique: solved == 0..m-1
     accel = 1.0 if frames >= 3 else 0.0
     pair_of = np.full(frames, -1, dtype=np.int64)  # pair_of[t]: index of pair (t, t+1), or -1
     for k in range(pairs.shape[0]):
@@ -510,20 +511,38 @@ def fill_blocks(hess, pairs, next_blocks, solved, w_v, w_a, diag, near, far):
                             + (1.0 if t >= 2 else 0.0))
         acc_near = accel * ((2.0 if t <= frames - 3 else 0.0) + (2.0 if t >= 1 else 0.0))
         block = diag[t]
+        # Row-wise copies, then the mirror from the block itself (in cache): contiguous
+        # loops where the solved unknowns are a prefix of the frame's (all robots but those
+        # with joints that move no tracked point), 2x faster than one loop writing both halves.
         for i in range(m):
-            si = solved[i]
-            for j in range(i, m):
-                value = hess[t, si, solved[j]]
-                block[i, j] = value
-                block[j, i] = value
-            block[i, i] += n_vel * w_v[i] + acc_diag * w_a[i]
+            source, row = hess[t, solved[i]], block[i]
+            if prefix:
+                for j in range(i, m):
+                    row[j] = source[j]
+            else:
+                for j in range(i, m):
+                    row[j] = source[solved[j]]
+        for i in range(m):
+            row = block[i]
+            for j in range(i):
+                row[j] = block[j, i]
+            row[i] += n_vel * w_v[i] + acc_diag * w_a[i]
         if t + 1 < frames:
             k = pair_of[t]
             coupling = near[t]
             for i in range(m):
-                for j in range(m):
-                    coupling[i, j] = next_blocks[k, solved[i], solved[j]] if k >= 0 else 0.0
-                coupling[i, i] += -w_v[i] - acc_near * w_a[i]
+                row = coupling[i]
+                if k < 0:
+                    row[:] = 0.0
+                elif prefix:
+                    source = next_blocks[k, i]
+                    for j in range(m):
+                        row[j] = source[j]
+                else:
+                    source = next_blocks[k, solved[i]]
+                    for j in range(m):
+                        row[j] = source[solved[j]]
+                row[i] += -w_v[i] - acc_near * w_a[i]
         if t + 2 < frames:
             for i in range(m):
                 far[t, i] = accel * w_a[i]
