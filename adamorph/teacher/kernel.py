@@ -29,11 +29,15 @@ from adamorph.robots.tree import HINGE, KinematicTree
 REASSOCIATE = {"reassoc", "contract"}
 
 
+FK_SKIP, FK_GENERAL, FK_IDENTITY = 0, 1, 2  # how the per-frame FK treats a body
+
+
 @dataclass(frozen=True)
 class CompiledTree:
     """The kinematic tree as flat arrays, plus each tracked point's non-zero Jacobian columns."""
 
     parent: np.ndarray  # (nbody,) int64
+    fk_kind: np.ndarray  # (nbody,) int64: FK_SKIP, FK_GENERAL or FK_IDENTITY (see compile_tree)
     body_pos: np.ndarray  # (nbody, 3)
     body_rot: np.ndarray  # (nbody, 3, 3) rotation relative to the parent
     joint_start: np.ndarray  # (nbody,) first dof index of the body's joints
@@ -61,9 +65,18 @@ def compile_tree(tree: KinematicTree, point_bodies: np.ndarray) -> CompiledTree:
         own = ([0, 1, 2, 3, 4, 5] if tree.under_root[b] else []) + [6 + k for k in np.flatnonzero(tree.ancestor[b])]
         cols.extend(own)
         ptr.append(len(cols))
+    # The per-frame FK visits only the bodies the tracked points hang from (TALOS: 31 of 61,
+    # G1 with hands: 30 of 45), and skips the product with a body's fixed rotation where that is
+    # the identity (most MJCF bodies): about a third of the per-frame evaluation is FK.
+    body_rot = geo.quat_wxyz_to_matrix(np.asarray(tree.body_quat, dtype=np.float64))
+    fk_kind = np.full(tree.nbody, FK_SKIP, dtype=np.int64)
+    for b in point_bodies:
+        while b > 0 and fk_kind[b] == FK_SKIP:
+            fk_kind[b] = FK_IDENTITY if np.array_equal(body_rot[b], np.eye(3)) else FK_GENERAL
+            b = tree.parent[b]
     return CompiledTree(
-        parent=tree.parent.astype(np.int64), body_pos=np.ascontiguousarray(tree.body_pos, dtype=np.float64),
-        body_rot=geo.quat_wxyz_to_matrix(np.asarray(tree.body_quat, dtype=np.float64)),
+        parent=tree.parent.astype(np.int64), fk_kind=fk_kind, body_pos=np.ascontiguousarray(tree.body_pos, dtype=np.float64),
+        body_rot=body_rot,
         joint_start=starts, joint_end=ends, joint_hinge=np.asarray(tree.joint_type == HINGE),
         joint_axis=np.ascontiguousarray(tree.joint_axis, dtype=np.float64),
         joint_anchor=np.ascontiguousarray(tree.joint_anchor, dtype=np.float64),
@@ -101,11 +114,11 @@ def _log_so3(m: np.ndarray, out: np.ndarray) -> None:
 
 
 @numba.njit(cache=True, nogil=True)
-def _frame_fk(parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor, root_body,
-              root_p, root_r, q, bpos, brot, axis_w, anchor_w):
-    """FK of one frame (q relative to joint_ref) into bpos (nb,3), brot (nb,3,3), axis_w, anchor_w."""
+def _frame_fk(parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
+              root_body, root_p, root_r, q, bpos, brot, axis_w, anchor_w, tmp):
+    """FK of one frame (q relative to joint_ref) into bpos (nb,3), brot (nb,3,3), axis_w, anchor_w
+    for the bodies fk_kind asks for (the others are left as they were); tmp: (3, 3) work array."""
     nb = parent.shape[0]
-    tmp = np.empty((3, 3))
     for b in range(nb):
         if b == 0:
             for i in range(3):
@@ -119,13 +132,20 @@ def _frame_fk(parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, j
                 for j in range(3):
                     brot[b, i, j] = root_r[i, j]
             continue
+        kind = fk_kind[b]
+        if kind == 0:  # FK_SKIP: no tracked point below this body
+            continue
         pb = parent[b]
         for i in range(3):
             bpos[b, i] = bpos[pb, i] + brot[pb, i, 0] * body_pos[b, 0] + brot[pb, i, 1] * body_pos[b, 1] \
                 + brot[pb, i, 2] * body_pos[b, 2]
-            for j in range(3):
-                brot[b, i, j] = brot[pb, i, 0] * body_rot[b, 0, j] + brot[pb, i, 1] * body_rot[b, 1, j] \
-                    + brot[pb, i, 2] * body_rot[b, 2, j]
+            if kind == 2:  # FK_IDENTITY
+                for j in range(3):
+                    brot[b, i, j] = brot[pb, i, j]
+            else:
+                for j in range(3):
+                    brot[b, i, j] = brot[pb, i, 0] * body_rot[b, 0, j] + brot[pb, i, 1] * body_rot[b, 1, j] \
+                        + brot[pb, i, 2] * body_rot[b, 2, j]
         for k in range(joint_start[b], joint_end[b]):
             ax, ay, az = joint_axis[k, 0], joint_axis[k, 1], joint_axis[k, 2]
             for i in range(3):
@@ -284,7 +304,7 @@ def _frame_scratch(nb, ndof):
 
 
 @numba.njit(cache=True, nogil=True)
-def _evaluate_frame(build, t, parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
+def _evaluate_frame(build, t, parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
                     joint_ref, root_body, column_ptr, columns, root_p_t, root_r_t, dof_t, map_ids, points, w_pos,
                     w_rot, target_pos, target_rot, foot_ids, foot_points, planted, ground_w, ground_margin, contact_w,
                     posture_w, posture, scratch, hess_t, grad_t, foot_pos_t, foot_jxy_t):
@@ -297,8 +317,9 @@ def _evaluate_frame(build, t, parent, body_pos, body_rot, joint_start, joint_end
     num_mapped = map_ids.shape[0]
     for k in range(ndof):
         qrel[k] = dof_t[k] - joint_ref[k]
-    _frame_fk(parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
-              root_body, root_p_t, root_r_t, qrel, bpos, brot, axis_w, anchor_w)
+    # err (the rotation residual's 3 x 3, used only after the FK) doubles as the FK's work array.
+    _frame_fk(parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
+              root_body, root_p_t, root_r_t, qrel, bpos, brot, axis_w, anchor_w, err)
     root_pos = bpos[root_body]
     total = 0.0
     kp = 0.0
@@ -393,7 +414,7 @@ def _evaluate_frame(build, t, parent, body_pos, body_rot, joint_start, joint_end
 
 
 @numba.njit(cache=True, nogil=True)
-def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
+def evaluate_frames(build, parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
                     joint_ref, root_body, column_ptr, columns,
                     root_p, root_r, dof, map_ids, points, w_pos, w_rot, target_pos, target_rot,
                     foot_ids, foot_points, planted, ground_w, ground_margin, contact_w, posture_w, posture,
@@ -406,7 +427,7 @@ def evaluate_frames(build, parent, body_pos, body_rot, joint_start, joint_end, j
     scratch = _frame_scratch(parent.shape[0], joint_ref.shape[0])
     for t in range(root_p.shape[0]):
         cost[t], keypoint_error[t] = _evaluate_frame(
-            build, t, parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
+            build, t, parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
             joint_ref, root_body, column_ptr, columns, root_p[t], root_r[t], dof[t], map_ids, points, w_pos, w_rot,
             target_pos, target_rot, foot_ids, foot_points, planted, ground_w, ground_margin, contact_w, posture_w,
             posture, scratch, hess[t], grad[t], foot_pos[t], foot_jxy[t])
@@ -770,7 +791,7 @@ def _exp_so3_left(w, rot, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def per_frame_steps(steps, rows, parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis,
+def per_frame_steps(steps, rows, parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis,
                     joint_anchor, joint_ref, root_body, column_ptr, columns, root_p, root_r, dof, map_ids, points,
                     w_pos, w_rot, target_pos, target_rot, foot_ids, foot_points, planted, ground_w, ground_margin,
                     contact_w, posture_w, posture, lower, upper, solved, floor, initial_damping, cost):
@@ -809,7 +830,7 @@ def per_frame_steps(steps, rows, parent, body_pos, body_rot, joint_start, joint_
         for f in range(count):
             i = start + f
             cost[i], _ = _evaluate_frame(
-                2, rows[i], parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis,
+                2, rows[i], parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis,
                 joint_anchor, joint_ref, root_body, column_ptr, columns, root_p[i], root_r[i], dof[i], map_ids,
                 points, w_pos, w_rot, target_pos, target_rot, foot_ids, foot_points, planted, ground_w,
                 ground_margin, contact_w, posture_w, posture, scratch, hess[f], grad[f], foot_pos, foot_jxy)
@@ -832,7 +853,7 @@ def per_frame_steps(steps, rows, parent, body_pos, body_rot, joint_start, joint_
                 for k in range(ndof):
                     trial_q[k] = min(max(dof[i, k] + delta[f, 6 + k], lower[k]), upper[k])
                 trial_cost, _ = _evaluate_frame(
-                    build, rows[i], parent, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis,
+                    build, rows[i], parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis,
                     joint_anchor, joint_ref, root_body, column_ptr, columns, trial_p, trial_r, trial_q, map_ids,
                     points, w_pos, w_rot, target_pos, target_rot, foot_ids, foot_points, planted, ground_w,
                     ground_margin, contact_w, posture_w, posture, scratch, trial_hess, trial_grad, foot_pos,

@@ -213,7 +213,7 @@ class TeacherSolver:
         cfg, c = self.config, self.compiled
         planted = np.repeat(targets.contacts, 2, axis=1)  # (T, 4): left toe, left heel, right toe, right heel
         kernel.evaluate_frames(
-            build, c.parent, c.body_pos, c.body_rot, c.joint_start, c.joint_end, c.joint_hinge, c.joint_axis,
+            build, c.parent, c.fk_kind, c.body_pos, c.body_rot, c.joint_start, c.joint_end, c.joint_hinge, c.joint_axis,
             c.joint_anchor, c.joint_ref, c.root_body, c.column_ptr, c.columns,
             p, rot, q, self.robot.map_body_ids, self.tracked_points, self.w_pos, self.w_rot,
             targets.positions, targets.rotations, self.foot_ids, self.foot_points, planted,
@@ -275,7 +275,7 @@ class TeacherSolver:
         planted = np.repeat(targets.contacts, 2, axis=1)
         cost = np.empty(len(p))
         kernel.per_frame_steps(
-            cfg.per_frame_steps if steps is None else steps, rows, c.parent, c.body_pos, c.body_rot, c.joint_start,
+            cfg.per_frame_steps if steps is None else steps, rows, c.parent, c.fk_kind, c.body_pos, c.body_rot, c.joint_start,
             c.joint_end, c.joint_hinge, c.joint_axis, c.joint_anchor, c.joint_ref, c.root_body, c.column_ptr,
             c.columns, p, rot, q, self.robot.map_body_ids, self.tracked_points, self.w_pos, self.w_rot,
             targets.positions, targets.rotations, self.foot_ids, self.foot_points, planted, cfg.ground_weight,
