@@ -75,7 +75,8 @@ def compile_tree(tree: KinematicTree, point_bodies: np.ndarray) -> CompiledTree:
             fk_kind[b] = FK_IDENTITY if np.array_equal(body_rot[b], np.eye(3)) else FK_GENERAL
             b = tree.parent[b]
     return CompiledTree(
-        parent=tree.parent.astype(np.int64), fk_kind=fk_kind, body_pos=np.ascontiguousarray(tree.body_pos, dtype=np.float64),
+        parent=tree.parent.astype(np.int64), fk_kind=fk_kind,
+        body_pos=np.ascontiguousarray(tree.body_pos, dtype=np.float64),
         body_rot=body_rot,
         joint_start=starts, joint_end=ends, joint_hinge=np.asarray(tree.joint_type == HINGE),
         joint_axis=np.ascontiguousarray(tree.joint_axis, dtype=np.float64),
@@ -304,10 +305,11 @@ def _frame_scratch(nb, ndof):
 
 
 @numba.njit(cache=True, nogil=True)
-def _evaluate_frame(build, t, parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
-                    joint_ref, root_body, column_ptr, columns, root_p_t, root_r_t, dof_t, map_ids, points, w_pos,
-                    w_rot, target_pos, target_rot, foot_ids, foot_points, planted, ground_w, ground_margin, contact_w,
-                    posture_w, posture, scratch, hess_t, grad_t, foot_pos_t, foot_jxy_t):
+def _evaluate_frame(build, t, parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge,
+                    joint_axis, joint_anchor, joint_ref, root_body, column_ptr, columns, root_p_t, root_r_t,
+                    dof_t, map_ids, points, w_pos, w_rot, target_pos, target_rot, foot_ids, foot_points,
+                    planted, ground_w, ground_margin, contact_w, posture_w, posture, scratch, hess_t, grad_t,
+                    foot_pos_t, foot_jxy_t):
     """One frame of ``evaluate_frames``: the state (root_p_t, root_r_t, dof_t) against target
     frame t. Returns (cost, keypoint error); fills foot_pos_t and, as build asks, grad_t,
     foot_jxy_t and hess_t (upper triangle)."""
@@ -414,11 +416,11 @@ def _evaluate_frame(build, t, parent, fk_kind, body_pos, body_rot, joint_start, 
 
 
 @numba.njit(cache=True, nogil=True)
-def evaluate_frames(build, parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
-                    joint_ref, root_body, column_ptr, columns,
-                    root_p, root_r, dof, map_ids, points, w_pos, w_rot, target_pos, target_rot,
-                    foot_ids, foot_points, planted, ground_w, ground_margin, contact_w, posture_w, posture,
-                    cost, hess, grad, foot_pos, foot_jxy, keypoint_error):
+def evaluate_frames(build, parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge,
+                    joint_axis, joint_anchor, joint_ref, root_body, column_ptr, columns, root_p, root_r, dof,
+                    map_ids, points, w_pos, w_rot, target_pos, target_rot, foot_ids, foot_points, planted,
+                    ground_w, ground_margin, contact_w, posture_w, posture, cost, hess, grad, foot_pos,
+                    foot_jxy, keypoint_error):
     """Per-frame cost terms (tracking, ground, contact height, posture); build = 1 adds the
     gradient and the feet's xy Jacobians, build = 2 also the frame's normal-matrix block (upper
     triangle). cost (T,), foot_pos (T,4,3: world toe/heel points) and keypoint_error (T,) are
@@ -427,10 +429,10 @@ def evaluate_frames(build, parent, fk_kind, body_pos, body_rot, joint_start, joi
     scratch = _frame_scratch(parent.shape[0], joint_ref.shape[0])
     for t in range(root_p.shape[0]):
         cost[t], keypoint_error[t] = _evaluate_frame(
-            build, t, parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis, joint_anchor,
-            joint_ref, root_body, column_ptr, columns, root_p[t], root_r[t], dof[t], map_ids, points, w_pos, w_rot,
-            target_pos, target_rot, foot_ids, foot_points, planted, ground_w, ground_margin, contact_w, posture_w,
-            posture, scratch, hess[t], grad[t], foot_pos[t], foot_jxy[t])
+            build, t, parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis,
+            joint_anchor, joint_ref, root_body, column_ptr, columns, root_p[t], root_r[t], dof[t], map_ids,
+            points, w_pos, w_rot, target_pos, target_rot, foot_ids, foot_points, planted, ground_w,
+            ground_margin, contact_w, posture_w, posture, scratch, hess[t], grad[t], foot_pos[t], foot_jxy[t])
 
 
 @numba.njit(cache=True, nogil=True)
@@ -791,10 +793,11 @@ def _exp_so3_left(w, rot, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def per_frame_steps(steps, rows, parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis,
-                    joint_anchor, joint_ref, root_body, column_ptr, columns, root_p, root_r, dof, map_ids, points,
-                    w_pos, w_rot, target_pos, target_rot, foot_ids, foot_points, planted, ground_w, ground_margin,
-                    contact_w, posture_w, posture, lower, upper, solved, floor, initial_damping, cost):
+def per_frame_steps(steps, rows, parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge,
+                    joint_axis, joint_anchor, joint_ref, root_body, column_ptr, columns, root_p, root_r, dof,
+                    map_ids, points, w_pos, w_rot, target_pos, target_rot, foot_ids, foot_points, planted,
+                    ground_w, ground_margin, contact_w, posture_w, posture, lower, upper, solved, floor,
+                    initial_damping, cost):
     """``steps`` Levenberg-Marquardt steps of every state row on its own (per-frame terms only),
     in place: row i (root_p[i], root_r[i], dof[i]) tracks target frame rows[i]. A step is
     accepted where it lowers the frame's cost (damping / 3, else x 10); joints at a limit whose
@@ -830,10 +833,11 @@ def per_frame_steps(steps, rows, parent, fk_kind, body_pos, body_rot, joint_star
         for f in range(count):
             i = start + f
             cost[i], _ = _evaluate_frame(
-                2, rows[i], parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis,
-                joint_anchor, joint_ref, root_body, column_ptr, columns, root_p[i], root_r[i], dof[i], map_ids,
-                points, w_pos, w_rot, target_pos, target_rot, foot_ids, foot_points, planted, ground_w,
-                ground_margin, contact_w, posture_w, posture, scratch, hess[f], grad[f], foot_pos, foot_jxy)
+                2, rows[i], parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge,
+                joint_axis, joint_anchor, joint_ref, root_body, column_ptr, columns, root_p[i], root_r[i],
+                dof[i], map_ids, points, w_pos, w_rot, target_pos, target_rot, foot_ids, foot_points, planted,
+                ground_w, ground_margin, contact_w, posture_w, posture, scratch, hess[f], grad[f], foot_pos,
+                foot_jxy)
             damping[f] = initial_damping
         for step in range(steps):
             for f in range(count):
@@ -853,11 +857,11 @@ def per_frame_steps(steps, rows, parent, fk_kind, body_pos, body_rot, joint_star
                 for k in range(ndof):
                     trial_q[k] = min(max(dof[i, k] + delta[f, 6 + k], lower[k]), upper[k])
                 trial_cost, _ = _evaluate_frame(
-                    build, rows[i], parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis,
-                    joint_anchor, joint_ref, root_body, column_ptr, columns, trial_p, trial_r, trial_q, map_ids,
-                    points, w_pos, w_rot, target_pos, target_rot, foot_ids, foot_points, planted, ground_w,
-                    ground_margin, contact_w, posture_w, posture, scratch, trial_hess, trial_grad, foot_pos,
-                    foot_jxy)
+                    build, rows[i], parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge,
+                    joint_axis, joint_anchor, joint_ref, root_body, column_ptr, columns, trial_p, trial_r,
+                    trial_q, map_ids, points, w_pos, w_rot, target_pos, target_rot, foot_ids, foot_points,
+                    planted, ground_w, ground_margin, contact_w, posture_w, posture, scratch, trial_hess,
+                    trial_grad, foot_pos, foot_jxy)
                 if trial_cost < cost[i]:
                     cost[i] = trial_cost
                     root_p[i, :] = trial_p

@@ -213,12 +213,13 @@ class TeacherSolver:
         cfg, c = self.config, self.compiled
         planted = np.repeat(targets.contacts, 2, axis=1)  # (T, 4): left toe, left heel, right toe, right heel
         kernel.evaluate_frames(
-            build, c.parent, c.fk_kind, c.body_pos, c.body_rot, c.joint_start, c.joint_end, c.joint_hinge, c.joint_axis,
-            c.joint_anchor, c.joint_ref, c.root_body, c.column_ptr, c.columns,
-            p, rot, q, self.robot.map_body_ids, self.tracked_points, self.w_pos, self.w_rot,
-            targets.positions, targets.rotations, self.foot_ids, self.foot_points, planted,
-            cfg.ground_weight, cfg.ground_model_margin, cfg.contact_height_weight, cfg.posture_weight, self.posture,
-            work["cost"], work["hess"], work["grad"], work["foot_pos"], work["foot_jxy"], work["keypoint_error"])
+            build, c.parent, c.fk_kind, c.body_pos, c.body_rot, c.joint_start, c.joint_end, c.joint_hinge,
+            c.joint_axis, c.joint_anchor, c.joint_ref, c.root_body, c.column_ptr, c.columns, p, rot, q,
+            self.robot.map_body_ids, self.tracked_points, self.w_pos, self.w_rot, targets.positions,
+            targets.rotations, self.foot_ids, self.foot_points, planted, cfg.ground_weight,
+            cfg.ground_model_margin, cfg.contact_height_weight, cfg.posture_weight, self.posture,
+            work["cost"], work["hess"], work["grad"], work["foot_pos"], work["foot_jxy"],
+            work["keypoint_error"])
         return planted
 
     def _evaluate(self, targets: TeacherTargets, p, rot, q, build: int, work: dict[str, np.ndarray] | None = None):
@@ -275,12 +276,13 @@ class TeacherSolver:
         planted = np.repeat(targets.contacts, 2, axis=1)
         cost = np.empty(len(p))
         kernel.per_frame_steps(
-            cfg.per_frame_steps if steps is None else steps, rows, c.parent, c.fk_kind, c.body_pos, c.body_rot, c.joint_start,
-            c.joint_end, c.joint_hinge, c.joint_axis, c.joint_anchor, c.joint_ref, c.root_body, c.column_ptr,
-            c.columns, p, rot, q, self.robot.map_body_ids, self.tracked_points, self.w_pos, self.w_rot,
-            targets.positions, targets.rotations, self.foot_ids, self.foot_points, planted, cfg.ground_weight,
-            cfg.ground_model_margin, cfg.contact_height_weight, cfg.posture_weight, self.posture, self.lower,
-            self.upper, self.solved, self.absolute_damping, cfg.initial_damping, cost)
+            cfg.per_frame_steps if steps is None else steps, rows, c.parent, c.fk_kind, c.body_pos,
+            c.body_rot, c.joint_start, c.joint_end, c.joint_hinge, c.joint_axis, c.joint_anchor, c.joint_ref,
+            c.root_body, c.column_ptr, c.columns, p, rot, q, self.robot.map_body_ids, self.tracked_points,
+            self.w_pos, self.w_rot, targets.positions, targets.rotations, self.foot_ids, self.foot_points,
+            planted, cfg.ground_weight, cfg.ground_model_margin, cfg.contact_height_weight,
+            cfg.posture_weight, self.posture, self.lower, self.upper, self.solved, self.absolute_damping,
+            cfg.initial_damping, cost)
         return p, rot, q, cost
 
     @staticmethod
