@@ -436,29 +436,23 @@ def evaluate_frames(build, parent, fk_kind, body_pos, body_rot, joint_start, joi
 
 
 @numba.njit(cache=True, nogil=True)
-def add_sliding(pairs, planted, weight, foot_pos, foot_jxy, column_ptr, columns, first_foot, hess, grad, next_blocks,
-                with_hess):
+def add_sliding(pairs, planted, weight, foot_pos, foot_jxy, column_ptr, columns, first_foot, hess, grad, with_hess):
     """Planted-foot sliding xy_c(t+1) - xy_c(t) for each frame pair k in ``pairs`` (both frames
-    planted). Adds to hess/grad of both frames (upper triangles) and writes the coupling block
-    next_blocks[k] = -J(t)^T W J(t+1) (matrix parts only with_hess). Returns the sliding cost.
+    planted): adds to grad and (with_hess) to the per-frame blocks hess (upper triangles) of both
+    frames; the coupling between them is ``add_sliding_coupling``'s. Returns the sliding cost.
 
     Points 2k and 2k+1 (toe and heel of foot k, the solver's layout) lie on one body, so they
     share their Jacobian columns (CSR entry first_foot + point): the up to four residual rows of
     a foot (two points x two axes) are summed per matrix entry, so each entry is read and
     written once per foot, not once per row (those scattered updates are this kernel's cost)."""
     total = 0.0
-    most = column_ptr[first_foot + 1] - column_ptr[first_foot]
-    for f in range(1, foot_pos.shape[1]):
-        most = max(most, column_ptr[first_foot + f + 1] - column_ptr[first_foot + f])
+    most = _most_foot_columns(column_ptr, first_foot, foot_pos.shape[1])
     rows_next = np.empty((4, most))  # weight * J(t+1) rows of one foot, on its columns
     rows_this = np.empty((4, most))  # weight * J(t) rows
     plain_next = np.empty((4, most))  # J(t+1) rows, unweighted
     plain_this = np.empty((4, most))
     for idx in range(pairs.shape[0]):
         t = pairs[idx]
-        blk = next_blocks[idx]
-        if with_hess:
-            blk[:, :] = 0.0
         for foot in range(foot_pos.shape[1] // 2):
             c0, c1 = column_ptr[first_foot + 2 * foot], column_ptr[first_foot + 2 * foot + 1]
             count = 0
@@ -483,19 +477,68 @@ def add_sliding(pairs, planted, weight, foot_pos, foot_jxy, column_ptr, columns,
             for ia in range(c0, c1):
                 i, u = columns[ia], ia - c0
                 upper_next, upper_this = hess[t + 1, i], hess[t, i]
-                coupling = blk[i]
-                for ja in range(c0, c1):
+                for ja in range(ia, c1):  # columns are sorted: (i, j) in the upper triangle
                     j, v = columns[ja], ja - c0
-                    s_next = s_this = s_cross = 0.0
+                    s_next = s_this = 0.0
                     for row in range(count):
                         s_next += rows_next[row, u] * plain_next[row, v]
                         s_this += rows_this[row, u] * plain_this[row, v]
-                        s_cross += rows_this[row, u] * plain_next[row, v]
-                    if j >= i:
-                        upper_next[j] += s_next
-                        upper_this[j] += s_this
-                    coupling[j] -= s_cross
+                    upper_next[j] += s_next
+                    upper_this[j] += s_this
     return total
+
+
+@numba.njit(cache=True, nogil=True)
+def _most_foot_columns(column_ptr, first_foot, points):
+    most = 0
+    for f in range(points):
+        most = max(most, column_ptr[first_foot + f + 1] - column_ptr[first_foot + f])
+    return most
+
+
+@numba.njit(cache=True, nogil=True)
+def add_sliding_coupling(pairs, planted, weight, foot_jxy, column_ptr, columns, first_foot, position, near):
+    """The sliding terms' coupling A[t, t+1] -= w J(t)^T J(t+1) of each pair k in ``pairs``
+    (both frames planted), added straight into the frame blocks near (T-1, m, m) of
+    ``fill_blocks``; position (n,): each unknown's index among the solved ones, -1 if not
+    solved. Written here rather than kept as (T-1, n, n) blocks per evaluation: that was 2.8 MB
+    of zeroing, writing and reading per G1 walk factorisation, for blocks that are nonzero only
+    on a foot's columns. Toe and heel rows are summed per foot, as in ``add_sliding``."""
+    most = _most_foot_columns(column_ptr, first_foot, foot_jxy.shape[1])
+    rows_this = np.empty((4, most))  # weight * J(t) rows of one foot, on its columns
+    plain_next = np.empty((4, most))  # J(t+1) rows
+    for idx in range(pairs.shape[0]):
+        t = pairs[idx]
+        coupling = near[t]
+        for foot in range(foot_jxy.shape[1] // 2):
+            c0, c1 = column_ptr[first_foot + 2 * foot], column_ptr[first_foot + 2 * foot + 1]
+            count = 0
+            for f in range(2 * foot, 2 * foot + 2):
+                if not (planted[t, f] and planted[t + 1, f]):
+                    continue
+                for ax in range(2):
+                    a = foot_jxy[t + 1, f, ax]
+                    b = foot_jxy[t, f, ax]
+                    for ia in range(c0, c1):
+                        col = columns[ia]
+                        rows_this[count, ia - c0] = weight * b[col]
+                        plain_next[count, ia - c0] = a[col]
+                    count += 1
+            if count == 0:
+                continue
+            for ia in range(c0, c1):
+                i, u = position[columns[ia]], ia - c0
+                if i < 0:
+                    continue
+                row = coupling[i]
+                for ja in range(c0, c1):
+                    j, v = position[columns[ja]], ja - c0
+                    if j < 0:
+                        continue
+                    s_cross = 0.0
+                    for r in range(count):
+                        s_cross += rows_this[r, u] * plain_next[r, v]
+                    row[j] -= s_cross
 
 
 @numba.njit(cache=True, nogil=True)
@@ -511,21 +554,18 @@ def sliding_cost(planted, weight, foot_pos):
 
 
 @numba.njit(cache=True, nogil=True)
-def fill_blocks(hess, pairs, next_blocks, solved, w_v, w_a, diag, near, far):
+def fill_blocks(hess, solved, w_v, w_a, diag, near, far):
     """The Gauss-Newton matrix as frame blocks (every entry written once, no zeroing pass).
 
     The matrix is block-pentadiagonal with block size m = len(solved) (indices into a frame's n
     unknowns): diag[t] (m, m) = A[t, t], the per-frame block (hess[t] holds its upper
-    triangle) plus the smoothness diagonal, stored full; near[t] (m, m) = A[t, t+1], the
-    sliding block next_blocks[k] of pair k = (t, t+1) if any plus the velocity/acceleration
-    diagonal; far[t] (m,) = the diagonal of A[t, t+2] (acceleration only, so it is all that
-    block holds). w_v, w_a: (m,) velocity and acceleration weights of the solved unknowns."""
+    triangle) plus the smoothness diagonal, stored full; near[t] (m, m) = A[t, t+1], here the
+    velocity/acceleration diagonal (``add_sliding_coupling`` then adds the sliding terms');
+    far[t] (m,) = the diagonal of A[t, t+2] (acceleration only, so it is all that block
+    holds). w_v, w_a: (m,) velocity and acceleration weights of the solved unknowns."""
     frames, m = hess.shape[0], solved.shape[0]
     prefix = m == 0 or solved[m - 1] == m - 1  # sorted and unique: solved == 0..m-1
     accel = 1.0 if frames >= 3 else 0.0
-    pair_of = np.full(frames, -1, dtype=np.int64)  # pair_of[t]: index of pair (t, t+1), or -1
-    for k in range(pairs.shape[0]):
-        pair_of[pairs[k]] = k
     for t in range(frames):
         # Smoothness per unknown (rows of w_v D1^T D1 + w_a D2^T D2): how many velocity and
         # acceleration terms touch frame t, and the couplings to t+1 and t+2.
@@ -551,21 +591,11 @@ def fill_blocks(hess, pairs, next_blocks, solved, w_v, w_a, diag, near, far):
                 row[j] = block[j, i]
             row[i] += n_vel * w_v[i] + acc_diag * w_a[i]
         if t + 1 < frames:
-            k = pair_of[t]
             coupling = near[t]
             for i in range(m):
                 row = coupling[i]
-                if k < 0:
-                    row[:] = 0.0
-                elif prefix:
-                    source = next_blocks[k, i]
-                    for j in range(m):
-                        row[j] = source[j]
-                else:
-                    source = next_blocks[k, solved[i]]
-                    for j in range(m):
-                        row[j] = source[solved[j]]
-                row[i] += -w_v[i] - acc_near * w_a[i]
+                row[:] = 0.0
+                row[i] = -w_v[i] - acc_near * w_a[i]
         if t + 2 < frames:
             for i in range(m):
                 far[t, i] = accel * w_a[i]

@@ -163,6 +163,8 @@ class TeacherSolver:
                            if config.self_collision_weight > 0 else None)
         if self.collisions is not None:
             self.solved = np.arange(self.n)  # a collision can involve any joint
+        self.solved_position = np.full(self.n, -1, dtype=np.int64)  # unknown -> index among the solved
+        self.solved_position[self.solved] = np.arange(len(self.solved))
         # Body-frame points that track the SMPL joints (robot file, or a calibration in progress).
         self.tracked_points = robot.tracked_points if tracked_points is None else np.asarray(tracked_points)
         n = self.n
@@ -206,7 +208,7 @@ class TeacherSolver:
         n = self.n
         return {"cost": np.empty(frames), "hess": np.empty((frames, n, n)), "grad": np.empty((frames, n)),
                 "foot_pos": np.empty((frames, 4, 3)), "foot_jxy": np.empty((frames, 4, 2, n)),
-                "keypoint_error": np.empty(frames), "next_blocks": np.empty((max(frames - 1, 0), n, n))}
+                "keypoint_error": np.empty(frames)}
 
     def _frame_terms(self, targets: TeacherTargets, p, rot, q, build: int, work: dict[str, np.ndarray]) -> np.ndarray:
         """The per-frame terms into ``work`` (compiled kernel); returns the planted mask (T, 4)."""
@@ -243,9 +245,10 @@ class TeacherSolver:
         sliding = planted[1:] & planted[:-1]
         work["pairs"] = np.flatnonzero(sliding.any(axis=1)).astype(np.int64)  # pair k couples frames k, k+1
         with_hess = build == HESSIAN
+        work["planted"] = planted
         cost += kernel.add_sliding(work["pairs"], planted, cfg.contact_slide_weight, work["foot_pos"],
                                    work["foot_jxy"], c.column_ptr, c.columns, len(self.robot.map_body_ids),
-                                   work["hess"], work["grad"], work["next_blocks"], with_hess)
+                                   work["hess"], work["grad"], with_hess)
         if self.collisions is not None:
             cost += self.collisions.evaluate(p, rot, q, work["hess"] if with_hess else None, work["grad"])
         grad = work["grad"].copy()
@@ -256,10 +259,11 @@ class TeacherSolver:
         """The block Gauss-Newton matrix from the blocks of the last build (``_evaluate``)."""
         system = _BlockSystem(len(work["cost"]), len(self.solved), work.get("system"))
         work["system"] = system
-        pairs = work["pairs"]
-        kernel.fill_blocks(work["hess"], pairs, work["next_blocks"][: len(pairs)], self.solved,
-                           self.w_smooth[0][self.solved], self.w_smooth[1][self.solved],
+        kernel.fill_blocks(work["hess"], self.solved, self.w_smooth[0][self.solved], self.w_smooth[1][self.solved],
                            system.diag, system.near, system.far)
+        kernel.add_sliding_coupling(work["pairs"], work["planted"], self.config.contact_slide_weight,
+                                    work["foot_jxy"], self.compiled.column_ptr, self.compiled.columns,
+                                    len(self.robot.map_body_ids), self.solved_position, system.near)
         return system
 
     def _per_frame_start(self, targets: TeacherTargets, p, rot, q, steps: int | None = None,

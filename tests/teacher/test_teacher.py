@@ -36,6 +36,14 @@ def _dense_system(frames, n, solved, rng):
     return (np.triu(diag), pairs, cross[: len(pairs)], w_v[solved], w_a[solved]), full[np.ix_(keep, keep)]
 
 
+def _fill(hess, pairs, cross, solved, w_v, w_a, diag, near, far):
+    """fill_blocks, then the coupling blocks (which the solver's sliding terms add with
+    kernel.add_sliding_coupling, tested against its own dense build below)."""
+    kernel.fill_blocks(hess, solved, w_v, w_a, diag, near, far)
+    for k, t in enumerate(pairs):
+        near[t] += cross[k][np.ix_(solved, solved)]
+
+
 @pytest.mark.parametrize("frames", [1, 2, 3, 6])
 def test_block_assembly_equals_dense(frames):
     """fill_blocks against the dense matrix, with every entry of stale buffers overwritten."""
@@ -46,7 +54,7 @@ def test_block_assembly_equals_dense(frames):
     diag = np.full((frames, m, m), np.nan)
     near = np.full((max(frames - 1, 0), m, m), np.nan)
     far = np.full((max(frames - 2, 0), m), np.nan)
-    kernel.fill_blocks(hess, pairs, cross, solved, w_v, w_a, diag, near, far)
+    _fill(hess, pairs, cross, solved, w_v, w_a, diag, near, far)
     rebuilt = np.zeros_like(dense)
     for t in range(frames):
         rebuilt[t * m:(t + 1) * m, t * m:(t + 1) * m] = diag[t]
@@ -69,7 +77,7 @@ def test_block_factor_solves_like_dense(frames, n, dtype, tolerance):
     m = len(solved)
     (hess, pairs, cross, w_v, w_a), dense = _dense_system(frames, n, solved, rng)
     blocks = _BlockSystem(frames, m, dtype=dtype)
-    kernel.fill_blocks(hess, pairs, cross, solved, w_v, w_a, blocks.diag, blocks.near, blocks.far)
+    _fill(hess, pairs, cross, solved, w_v, w_a, blocks.diag, blocks.near, blocks.far)
     frozen = np.unique(rng.integers(0, frames * m, size=max(1, frames // 3))).astype(np.int64)
     kernel.freeze_variables(blocks.diag, blocks.near, blocks.far, frozen)
     dense[frozen, :] = 0.0
@@ -201,8 +209,9 @@ def test_fused_per_frame_steps_equal_step_by_step(name):
 
 
 def test_sliding_terms_equal_dense():
-    """kernel.add_sliding (one pass per foot over toe and heel rows) against the sliding terms
-    built densely: w |xy_c(t+1) - xy_c(t)|^2 for every point planted in both frames."""
+    """kernel.add_sliding and add_sliding_coupling (one pass per foot over toe and heel rows)
+    against the sliding terms built densely: w |xy_c(t+1) - xy_c(t)|^2 for every point planted in
+    both frames."""
     robot = get_robot("unitree_g1")
     solver = TeacherSolver(robot)
     c, first = solver.compiled, len(robot.map_body_ids)
@@ -219,9 +228,11 @@ def test_sliding_terms_equal_dense():
     sliding = planted[1:] & planted[:-1]
     pairs = np.flatnonzero(sliding.any(axis=1)).astype(np.int64)
     hess, grad = np.zeros((frames, n, n)), np.zeros((frames, n))
-    blocks = np.full((frames - 1, n, n), np.nan)
     cost = kernel.add_sliding(pairs, planted, weight, foot_pos, foot_jxy, c.column_ptr, c.columns, first, hess, grad,
-                              blocks, True)
+                              True)
+    near = np.zeros((frames - 1, n, n))
+    kernel.add_sliding_coupling(pairs, planted, weight, foot_jxy, c.column_ptr, c.columns, first,
+                                np.arange(n), near)
     full_hess, full_grad, expected_cost = np.zeros((frames * n, frames * n)), np.zeros(frames * n), 0.0
     for t, f, ax in zip(*np.nonzero(sliding[:, :, None] & np.ones(2, dtype=bool))):
         row = np.zeros(frames * n)
@@ -234,8 +245,14 @@ def test_sliding_terms_equal_dense():
     np.testing.assert_allclose(grad, full_grad.reshape(frames, n), atol=1e-12)
     for t in range(frames):
         np.testing.assert_allclose(hess[t], np.triu(full_hess[t * n:(t + 1) * n, t * n:(t + 1) * n]), atol=1e-12)
-    for k, t in enumerate(pairs):
-        np.testing.assert_allclose(blocks[k], full_hess[t * n:(t + 1) * n, (t + 1) * n:(t + 2) * n], atol=1e-12)
+    for t in range(frames - 1):  # pairs without sliding stay zero
+        np.testing.assert_allclose(near[t], full_hess[t * n:(t + 1) * n, (t + 1) * n:(t + 2) * n], atol=1e-12)
+    # Unknowns outside the solved set (position -1) are left out, the others land at their index.
+    position = np.full(n, -1)
+    position[::2] = np.arange(len(position[::2]))
+    part = np.zeros((frames - 1, len(position[::2]), len(position[::2])))
+    kernel.add_sliding_coupling(pairs, planted, weight, foot_jxy, c.column_ptr, c.columns, first, position, part)
+    np.testing.assert_allclose(part, near[:, ::2, ::2], atol=1e-12)
 
 
 def test_compiled_state_helpers_equal_numpy():
