@@ -443,35 +443,23 @@ def add_sliding(pairs, planted, weight, foot_pos, foot_jxy, column_ptr, columns,
 
     Points 2k and 2k+1 (toe and heel of foot k, the solver's layout) lie on one body, so they
     share their Jacobian columns (CSR entry first_foot + point): the up to four residual rows of
-    a foot (two points x two axes) are summed per matrix entry, so each entry is read and
-    written once per foot, not once per row (those scattered updates are this kernel's cost)."""
+    a foot (two points x two axes, ``_foot_rows``) are summed per matrix entry, so each entry is
+    read and written once per foot, not once per row (those scattered updates are the cost)."""
     total = 0.0
-    most = _most_foot_columns(column_ptr, first_foot, foot_pos.shape[1])
-    rows_next = np.empty((4, most))  # weight * J(t+1) rows of one foot, on its columns
-    rows_this = np.empty((4, most))  # weight * J(t) rows
-    plain_next = np.empty((4, most))  # J(t+1) rows, unweighted
-    plain_this = np.empty((4, most))
+    rows = _foot_row_buffers(column_ptr, first_foot, foot_pos.shape[1])
+    weighted_next, weighted_this, plain_next, plain_this, residual = rows
     for idx in range(pairs.shape[0]):
         t = pairs[idx]
         for foot in range(foot_pos.shape[1] // 2):
             c0, c1 = column_ptr[first_foot + 2 * foot], column_ptr[first_foot + 2 * foot + 1]
-            count = 0
-            for f in range(2 * foot, 2 * foot + 2):
-                if not (planted[t, f] and planted[t + 1, f]):
-                    continue
-                for ax in range(2):
-                    r = foot_pos[t + 1, f, ax] - foot_pos[t, f, ax]
-                    total += weight * r * r
-                    a = foot_jxy[t + 1, f, ax]
-                    b = foot_jxy[t, f, ax]
-                    for ia in range(c0, c1):
-                        i = columns[ia]
-                        ai, bi = weight * a[i], weight * b[i]
-                        grad[t + 1, i] += ai * r
-                        grad[t, i] -= bi * r
-                        rows_next[count, ia - c0], rows_this[count, ia - c0] = ai, bi
-                        plain_next[count, ia - c0], plain_this[count, ia - c0] = a[i], b[i]
-                    count += 1
+            count = _foot_rows(t, foot, planted, weight, foot_pos, foot_jxy, columns, c0, c1, rows)
+            for row in range(count):
+                r = residual[row]
+                total += weight * r * r
+                for ia in range(c0, c1):
+                    i = columns[ia]
+                    grad[t + 1, i] += weighted_next[row, ia - c0] * r
+                    grad[t, i] -= weighted_this[row, ia - c0] * r
             if count == 0 or not with_hess:
                 continue
             for ia in range(c0, c1):
@@ -481,54 +469,64 @@ def add_sliding(pairs, planted, weight, foot_pos, foot_jxy, column_ptr, columns,
                     j, v = columns[ja], ja - c0
                     s_next = s_this = 0.0
                     for row in range(count):
-                        s_next += rows_next[row, u] * plain_next[row, v]
-                        s_this += rows_this[row, u] * plain_this[row, v]
+                        s_next += weighted_next[row, u] * plain_next[row, v]
+                        s_this += weighted_this[row, u] * plain_this[row, v]
                     upper_next[j] += s_next
                     upper_this[j] += s_this
     return total
 
 
 @numba.njit(cache=True, nogil=True)
-def _most_foot_columns(column_ptr, first_foot, points):
+def _foot_row_buffers(column_ptr, first_foot, points):
+    """Work arrays of ``_foot_rows``: four (4, most columns of a foot point) and one (4,)."""
     most = 0
     for f in range(points):
         most = max(most, column_ptr[first_foot + f + 1] - column_ptr[first_foot + f])
-    return most
+    return np.empty((4, most)), np.empty((4, most)), np.empty((4, most)), np.empty((4, most)), np.empty(4)
 
 
 @numba.njit(cache=True, nogil=True)
-def add_sliding_coupling(pairs, planted, weight, foot_jxy, column_ptr, columns, first_foot, position, near):
+def _foot_rows(t, foot, planted, weight, foot_pos, foot_jxy, columns, c0, c1, rows):
+    """The sliding residual rows of foot ``foot`` between frames t and t+1, on its columns
+    columns[c0:c1]: for each of its points planted in both frames and each horizontal axis,
+    weight * J(t+1), weight * J(t), J(t+1), J(t) and the residual, into ``rows``
+    (``_foot_row_buffers``). Returns how many rows (0-4)."""
+    weighted_next, weighted_this, plain_next, plain_this, residual = rows
+    count = 0
+    for f in range(2 * foot, 2 * foot + 2):
+        if not (planted[t, f] and planted[t + 1, f]):
+            continue
+        for ax in range(2):
+            residual[count] = foot_pos[t + 1, f, ax] - foot_pos[t, f, ax]
+            a, b = foot_jxy[t + 1, f, ax], foot_jxy[t, f, ax]
+            for ia in range(c0, c1):
+                col = columns[ia]
+                plain_next[count, ia - c0], plain_this[count, ia - c0] = a[col], b[col]
+                weighted_next[count, ia - c0], weighted_this[count, ia - c0] = weight * a[col], weight * b[col]
+            count += 1
+    return count
+
+
+@numba.njit(cache=True, nogil=True)
+def add_sliding_coupling(pairs, planted, weight, foot_pos, foot_jxy, column_ptr, columns, first_foot, position,
+                         near):
     """The sliding terms' coupling A[t, t+1] -= w J(t)^T J(t+1) of each pair k in ``pairs``
     (both frames planted), added straight into the frame blocks near (T-1, m, m) of
     ``fill_blocks``; position (n,): each unknown's index among the solved ones, -1 if not
     solved. Written here rather than kept as (T-1, n, n) blocks per evaluation: that was 2.8 MB
     of zeroing, writing and reading per G1 walk factorisation, for blocks that are nonzero only
     on a foot's columns. Toe and heel rows are summed per foot, as in ``add_sliding``."""
-    most = _most_foot_columns(column_ptr, first_foot, foot_jxy.shape[1])
-    rows_this = np.empty((4, most))  # weight * J(t) rows of one foot, on its columns
-    plain_next = np.empty((4, most))  # J(t+1) rows
+    rows = _foot_row_buffers(column_ptr, first_foot, foot_jxy.shape[1])
+    weighted_this, plain_next = rows[1], rows[2]
     for idx in range(pairs.shape[0]):
         t = pairs[idx]
         coupling = near[t]
         for foot in range(foot_jxy.shape[1] // 2):
             c0, c1 = column_ptr[first_foot + 2 * foot], column_ptr[first_foot + 2 * foot + 1]
-            count = 0
-            for f in range(2 * foot, 2 * foot + 2):
-                if not (planted[t, f] and planted[t + 1, f]):
-                    continue
-                for ax in range(2):
-                    a = foot_jxy[t + 1, f, ax]
-                    b = foot_jxy[t, f, ax]
-                    for ia in range(c0, c1):
-                        col = columns[ia]
-                        rows_this[count, ia - c0] = weight * b[col]
-                        plain_next[count, ia - c0] = a[col]
-                    count += 1
-            if count == 0:
-                continue
+            count = _foot_rows(t, foot, planted, weight, foot_pos, foot_jxy, columns, c0, c1, rows)
             for ia in range(c0, c1):
                 i, u = position[columns[ia]], ia - c0
-                if i < 0:
+                if count == 0 or i < 0:
                     continue
                 row = coupling[i]
                 for ja in range(c0, c1):
@@ -537,7 +535,7 @@ def add_sliding_coupling(pairs, planted, weight, foot_jxy, column_ptr, columns, 
                         continue
                     s_cross = 0.0
                     for r in range(count):
-                        s_cross += rows_this[r, u] * plain_next[r, v]
+                        s_cross += weighted_this[r, u] * plain_next[r, v]
                     row[j] -= s_cross
 
 

@@ -261,8 +261,9 @@ class TeacherSolver:
         work["system"] = system
         kernel.fill_blocks(work["hess"], self.solved, self.w_smooth[0][self.solved], self.w_smooth[1][self.solved],
                            system.diag, system.near, system.far)
+        c = self.compiled
         kernel.add_sliding_coupling(work["pairs"], work["planted"], self.config.contact_slide_weight,
-                                    work["foot_jxy"], self.compiled.column_ptr, self.compiled.columns,
+                                    work["foot_pos"], work["foot_jxy"], c.column_ptr, c.columns,
                                     len(self.robot.map_body_ids), self.solved_position, system.near)
         return system
 

@@ -231,7 +231,7 @@ def test_sliding_terms_equal_dense():
     cost = kernel.add_sliding(pairs, planted, weight, foot_pos, foot_jxy, c.column_ptr, c.columns, first, hess, grad,
                               True)
     near = np.zeros((frames - 1, n, n))
-    kernel.add_sliding_coupling(pairs, planted, weight, foot_jxy, c.column_ptr, c.columns, first,
+    kernel.add_sliding_coupling(pairs, planted, weight, foot_pos, foot_jxy, c.column_ptr, c.columns, first,
                                 np.arange(n), near)
     full_hess, full_grad, expected_cost = np.zeros((frames * n, frames * n)), np.zeros(frames * n), 0.0
     for t, f, ax in zip(*np.nonzero(sliding[:, :, None] & np.ones(2, dtype=bool))):
@@ -251,7 +251,8 @@ def test_sliding_terms_equal_dense():
     position = np.full(n, -1)
     position[::2] = np.arange(len(position[::2]))
     part = np.zeros((frames - 1, len(position[::2]), len(position[::2])))
-    kernel.add_sliding_coupling(pairs, planted, weight, foot_jxy, c.column_ptr, c.columns, first, position, part)
+    kernel.add_sliding_coupling(pairs, planted, weight, foot_pos, foot_jxy, c.column_ptr, c.columns, first,
+                                position, part)
     np.testing.assert_allclose(part, near[:, ::2, ::2], atol=1e-12)
 
 
