@@ -719,33 +719,21 @@ def solve_blocks(diag, near, far, rhs):
             b[i] = s
 
 
-FRAME_CHUNK = 32  # frames per batch of solve_frame_blocks: its (m, m, chunk) buffer stays in L2
-
-
-@numba.njit(cache=True, nogil=True, fastmath=REASSOCIATE)
-def solve_frame_blocks(hess, grad, damping, floor, frozen, solved, delta):
-    """Per-frame damped Gauss-Newton steps, every frame on its own (no temporal coupling):
-    (H_t + damping_t diag(H_t) + diag(floor)) delta_t = -g_t over the ``solved`` unknowns
-    (sorted indices; the others get a zero step), with ``frozen`` (T, n) unknowns held.
-    hess holds upper triangles. A frame whose matrix is not positive definite gets a zero step.
-
-    Why batched: one m x m Cholesky (m <= ~50) is a chain of short loops that ran at ~0.3
-    GFLOP/s frame by frame; the same operations on FRAME_CHUNK frames at once (frame index
-    innermost) are long, independent vector loops."""
-    frames, m = hess.shape[0], solved.shape[0]
-    a = np.empty((m, m, FRAME_CHUNK))
-    b = np.empty((m, FRAME_CHUNK))
-    ok = np.empty(FRAME_CHUNK, dtype=np.bool_)
-    for start in range(0, frames, FRAME_CHUNK):
-        stop = min(frames, start + FRAME_CHUNK)
-        _solve_chunk(hess[start:stop], grad[start:stop], damping[start:stop], floor, frozen[start:stop], solved,
-                     delta[start:stop], a, b, ok)
+FRAME_CHUNK = 32  # frames per batch of the per-frame solves: its (m, m, chunk) buffer stays in L2
 
 
 @numba.njit(cache=True, nogil=True, fastmath=REASSOCIATE)
 def _solve_chunk(hess, grad, damping, floor, frozen, solved, delta, a, b, ok):
-    """``solve_frame_blocks`` for a chunk of frames, with its work arrays: a (m, m, >= chunk)
-    holds the lower triangles a[i, j, f], i >= j, b (m, >= chunk) the steps."""
+    """Per-frame damped Gauss-Newton steps of a chunk of frames, every frame on its own (no
+    temporal coupling): (H_t + damping_t diag(H_t) + diag(floor)) delta_t = -g_t over the
+    ``solved`` unknowns (sorted indices; the others get a zero step), with ``frozen`` (chunk, n)
+    unknowns held. hess holds upper triangles. A frame whose matrix is not positive definite gets
+    a zero step. Work arrays: a (m, m, >= chunk) for the lower triangles a[i, j, f], i >= j,
+    b (m, >= chunk) for the steps, ok (>= chunk,).
+
+    Why batched: one m x m Cholesky (m <= ~50) is a chain of short loops that ran at ~0.3
+    GFLOP/s frame by frame; the same operations on FRAME_CHUNK frames at once (frame index
+    innermost) are long, independent vector loops."""
     count, m = hess.shape[0], solved.shape[0]
     for f in range(count):
         h, held = hess[f], frozen[f]

@@ -92,9 +92,18 @@ def test_block_factor_solves_like_dense(frames, n, dtype, tolerance):
     assert np.all(x.reshape(-1)[frozen] == 0.0)
 
 
+def _solve_frames(hess, grad, damping, floor, frozen, solved, delta):
+    """kernel._solve_chunk over all frames, FRAME_CHUNK at a time (as kernel.per_frame_steps runs it)."""
+    m, chunk = len(solved), kernel.FRAME_CHUNK
+    work = np.empty((m, m, chunk)), np.empty((m, chunk)), np.empty(chunk, dtype=bool)
+    for start in range(0, len(hess), chunk):
+        part = slice(start, start + chunk)
+        kernel._solve_chunk(hess[part], grad[part], damping[part], floor, frozen[part], solved, delta[part], *work)
+
+
 def test_per_frame_solves_equal_dense():
-    """solve_frame_blocks (batched over frames) against one dense solve per frame: a frame count
-    that is not a multiple of the batch, held unknowns, unsolved unknowns and an indefinite frame."""
+    """The batched per-frame solves against one dense solve per frame: a frame count that is not
+    a multiple of the batch, held unknowns, unsolved unknowns and an indefinite frame."""
     rng = np.random.default_rng(3)
     frames, n = kernel.FRAME_CHUNK + 5, 7
     solved = np.array([0, 1, 2, 4, 5, 6])
@@ -106,7 +115,7 @@ def test_per_frame_solves_equal_dense():
     floor = rng.uniform(0.0, 0.1, n)
     frozen = rng.random((frames, n)) < 0.15
     delta = np.full((frames, n), np.nan)
-    kernel.solve_frame_blocks(np.triu(full), grad, damping, floor, frozen, solved, delta)
+    _solve_frames(np.triu(full), grad, damping, floor, frozen, solved, delta)
     for t in range(frames):
         keep = [c for c in solved if not frozen[t, c]]
         expected = np.zeros(n)
@@ -168,7 +177,7 @@ def test_compiled_normal_equations_equal_numpy_jacobians(name):
 def test_fused_per_frame_steps_equal_step_by_step(name):
     """kernel.per_frame_steps (one compiled loop, chunks of frames, trial evaluations that build
     the next matrix) against the same Levenberg-Marquardt steps done one batch-wide call at a
-    time: evaluate_frames, solve_frame_blocks, geometry.so3_exp, accept per frame. A frame count
+    time: evaluate_frames, the batched solves, geometry.so3_exp, accept per frame. A frame count
     that is not a multiple of the chunk, a subset of target rows, joints at their limits."""
     robot = get_robot(name)
     targets = build_targets(load_motion(WALK_NORMAL), robot)
@@ -188,8 +197,7 @@ def test_fused_per_frame_steps_equal_step_by_step(name):
         solver._frame_terms(sub, ref_p, ref_rot, ref_q, HESSIAN, work)
         cost = work["cost"].copy()
         frozen = solver._at_limit(work["grad"], ref_q)
-        kernel.solve_frame_blocks(work["hess"], work["grad"], damping, solver.absolute_damping, frozen,
-                                  solver.solved, delta)
+        _solve_frames(work["hess"], work["grad"], damping, solver.absolute_damping, frozen, solver.solved, delta)
         trial = solver._step(ref_p, ref_rot, ref_q, delta)
         solver._frame_terms(sub, *trial, 0, work)
         better = work["cost"] < cost
