@@ -40,6 +40,7 @@ __all__ = [
     "swing",
     "canonical_quat_wxyz",
     "wahba",
+    "chordal_mean",
 ]
 
 
@@ -258,3 +259,14 @@ def wahba(src_dirs: np.ndarray, dst_dirs: np.ndarray, weights: np.ndarray | None
     u, _, vt = np.linalg.svd(cov)
     d = np.sign(np.linalg.det(u @ vt))
     return u @ np.diag([1.0, 1.0, d]) @ vt
+
+
+def chordal_mean(mats: np.ndarray, axis: int = 0) -> np.ndarray:
+    """The rotation nearest (Frobenius norm) to the sum of ``mats`` along ``axis``: the chordal
+    L2 mean, argmin_R sum_k |R - R_k|_F^2. Batched over the other leading axes."""
+    total = np.asarray(mats, dtype=np.float64).sum(axis=axis)
+    u, _, vt = np.linalg.svd(total)
+    d = np.sign(np.linalg.det(u @ vt))
+    u = u.copy()
+    u[..., :, 2] *= d[..., None]  # a reflection would be nearer: flip the least-significant axis
+    return u @ vt

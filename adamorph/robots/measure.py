@@ -210,3 +210,21 @@ def arm_rest_offset(tree: KinematicTree, joint_ranges: np.ndarray, facing: np.nd
         if flexion is not None:
             align = flex_forward(align @ flexion, target, forward) @ align
     return rest_offset(rot[arm[part][0]], facing, align)
+
+
+def onto_hinge_axis(model: mujoco.MjModel, body: int, point: np.ndarray) -> np.ndarray:
+    """The point on the axis of ``body``'s own hinge joint nearest ``point`` (both in the body's
+    frame); ``point`` itself when the body has no hinge. With several hinges, the axis nearest
+    the point."""
+    point = np.asarray(point, dtype=np.float64)
+    best, best_distance = point, np.inf
+    for joint in range(model.body_jntadr[body], model.body_jntadr[body] + model.body_jntnum[body]):
+        if model.jnt_type[joint] != mujoco.mjtJoint.mjJNT_HINGE:
+            continue
+        axis = model.jnt_axis[joint] / np.linalg.norm(model.jnt_axis[joint])
+        anchor = model.jnt_pos[joint]
+        on_axis = anchor + axis * float((point - anchor) @ axis)
+        distance = float(np.linalg.norm(point - on_axis))
+        if distance < best_distance:
+            best, best_distance = on_axis, distance
+    return best

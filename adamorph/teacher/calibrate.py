@@ -6,7 +6,10 @@ origins makes the teacher trade every other body against that constant gap. The 
 solves real clips, takes the mean body-frame residual of every mapped body,
 ``d_b = mean_t R_b(t)^T (x*_b(t) - x_b(t))``, moves the tracked point by it, and repeats: a
 fixed-point iteration of a least-squares fit of one constant point per body (clamped to 30 cm so
-a bad map cannot drift). Writes the result into the robot file.
+a bad map cannot drift). Knee points move only along the knee axis (``ON_AXIS_JOINTS``): off
+it, a point circles the knee as it flexes and the hip has to swing further than the human's
+(see ``targets``). The targets are rebuilt every round, since their thigh and shank lengths
+come from the points. Writes the result into the robot file.
 """
 
 from __future__ import annotations
@@ -17,11 +20,22 @@ from pathlib import Path
 import numpy as np
 
 from adamorph.motion.clip import HumanClip
+from adamorph.robots.measure import onto_hinge_axis
 from adamorph.robots.robot import Robot
 from adamorph.teacher.solver import TeacherConfig, TeacherSolver
 from adamorph.teacher.targets import build_targets
 
 MAX_POINT_M = 0.30
+ON_AXIS_JOINTS = ("left_knee", "right_knee")
+
+
+def onto_knee_axes(robot: Robot, points: np.ndarray) -> np.ndarray:
+    """``points`` with those of ``ON_AXIS_JOINTS`` moved onto their body's hinge axis."""
+    points = np.array(points, dtype=np.float64)
+    for m, (joint, body) in enumerate(zip(robot.mapped_smpl_joints, robot.map_body_ids)):
+        if joint in ON_AXIS_JOINTS:
+            points[m] = onto_hinge_axis(robot.model, int(body), points[m])
+    return points
 
 
 def calibrate_points(robot: Robot, clips: list[HumanClip], rounds: int = 3,
@@ -31,12 +45,12 @@ def calibrate_points(robot: Robot, clips: list[HumanClip], rounds: int = 3,
 
     Starts from the robot file's points (or ``initial_points``), so re-running refines them.
     """
-    points = (robot.tracked_points if initial_points is None else np.asarray(initial_points, dtype=np.float64)).copy()
-    targets = [build_targets(clip, robot) for clip in clips]
+    points = onto_knee_axes(robot, robot.tracked_points if initial_points is None else initial_points)
     history = []
     for _ in range(rounds + 1):
         residuals, errors = [], []
-        for target in targets:
+        for clip in clips:
+            target = build_targets(clip, robot, tracked_points=points)
             solver = TeacherSolver(robot, config, tracked_points=points)
             traj = solver.solve(target)
             errors.append(traj.keypoint_error_m.mean())
@@ -50,6 +64,7 @@ def calibrate_points(robot: Robot, clips: list[HumanClip], rounds: int = 3,
         points = points + step
         norms = np.linalg.norm(points, axis=1, keepdims=True)
         points = np.where(norms > MAX_POINT_M, points * MAX_POINT_M / np.maximum(norms, 1e-12), points)
+        points = onto_knee_axes(robot, points)
     return points, history
 
 

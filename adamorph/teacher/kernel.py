@@ -436,6 +436,28 @@ def evaluate_frames(build, parent, fk_kind, body_pos, body_rot, joint_start, joi
 
 
 @numba.njit(cache=True, nogil=True)
+def summed_rotation_offsets(parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge,
+                            joint_axis, joint_anchor, joint_ref, root_body, root_p, root_r, dof, map_ids,
+                            target_rot, out):
+    """out (M, 3, 3) = sum over frames of R*_m(t)^T R_m(t): each mapped body's rotation relative
+    to its target, in the target's frame, summed (``geometry.chordal_mean`` of it is the mean).
+    The FK of all frames in NumPy (``Robot.fk``) took 3 ms of a 60 ms solve."""
+    bpos, brot, axis_w, anchor_w, qrel, _, _, _, tmp, _ = _frame_scratch(parent.shape[0], joint_ref.shape[0])
+    out[:] = 0.0
+    for t in range(root_p.shape[0]):
+        for k in range(joint_ref.shape[0]):
+            qrel[k] = dof[t, k] - joint_ref[k]
+        _frame_fk(parent, fk_kind, body_pos, body_rot, joint_start, joint_end, joint_hinge, joint_axis,
+                  joint_anchor, root_body, root_p[t], root_r[t], qrel, bpos, brot, axis_w, anchor_w, tmp)
+        for m in range(map_ids.shape[0]):
+            b = map_ids[m]
+            for i in range(3):
+                for j in range(3):
+                    out[m, i, j] += target_rot[t, m, 0, i] * brot[b, 0, j] + target_rot[t, m, 1, i] * brot[b, 1, j] \
+                        + target_rot[t, m, 2, i] * brot[b, 2, j]
+
+
+@numba.njit(cache=True, nogil=True)
 def add_sliding(pairs, planted, weight, foot_pos, foot_jxy, column_ptr, columns, first_foot, hess, grad, with_hess):
     """Planted-foot sliding xy_c(t+1) - xy_c(t) for each frame pair k in ``pairs`` (both frames
     planted): adds to grad and (with_hess) to the per-frame blocks hess (upper triangles) of both

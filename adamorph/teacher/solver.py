@@ -31,6 +31,7 @@ neighbour's joints only where the frame's own cost stays within 5 %.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 
@@ -57,6 +58,7 @@ RESEED_SPIKE = 2.0  # ... and this many times its steps before and after is a ju
 RESEED_SLACK = 0.05  # how much higher a frame's own cost may get to stay on its neighbour's branch (0.2 let ground penetration in: 13.8 mm on Atlas's walk)
 RESEED_SWEEPS = 2  # forward + backward pass pairs
 RESEED_SPAN = 30  # frames one front walks at most
+LEG_JOINTS = ("hip", "knee", "ankle", "foot")  # SMPL joint names without their side
 RESEED_STEPS = 2  # LM steps per re-solved frame
 SELF_COLLISION_WEIGHT = 100.0  # `adamorph ik --avoid-self-collision` (measured: 126 -> 10 frames on G1's walk)
 
@@ -66,6 +68,11 @@ class TeacherConfig:
     position_weight: float = 1.0  # times each body's weight in the robot file
     root_position_gain: float = 5.0  # extra weight on the root body (pelvis): keeps the rhythm of the trajectory
     orientation_weight: float = 0.02
+    # Orientation targets re-centred on the frame-by-frame start before the coupled solve (see
+    # TeacherSolver._recentred), and then followed harder by the upper body: pelvis, trunk and arms.
+    recentre_orientations: bool = True
+    upper_body_orientation_gain: float = 2.0
+    recentred_steps: int = 1  # frame-by-frame steps on the re-centred targets (per_frame_steps before them)
     ground_weight: float = 100.0
     ground_model_margin: float = 0.005  # metres above the ground where the model already holds points
     contact_height_weight: float = 5.0
@@ -74,11 +81,11 @@ class TeacherConfig:
     acceleration_weight: float = 0.1  # joint positions (rad / frame^2); lower tracks the rhythm better, higher is smoother
     root_acceleration_weight: float = 50.0  # root position (m / frame^2); keeps contact switches smooth
     root_rotation_acceleration_weight: float = 5.0
-    root_velocity_weight: float = 30.0  # root position steps vs the root target's steps (m / frame): the root keeps the human's speed profile
+    root_velocity_weight: float = 60.0  # root position steps vs the root target's steps (m / frame): the root keeps the human's speed profile
     posture_weight: float = 1e-4
     self_collision_weight: float = 0.0  # > 0: push penetrating body pairs apart (MuJoCo contacts; slower)
     joint_step_damping: float = 1e-3  # added to the Gauss-Newton diagonal of every joint (per rad^2)
-    per_frame_steps: int = 4  # frame-by-frame steps before the coupled solve (cheap start)
+    per_frame_steps: int = 3  # frame-by-frame steps before the coupled solve (cheap start)
     reseed_jumps: bool = True  # re-solve frames that jumped to another IK branch than their neighbours
     max_steps: int = 20  # Gauss-Newton steps tried (rejected ones included)
     max_factorisations: int = 8  # block factorisations of the coupled matrix (the expensive part of a step)
@@ -88,6 +95,12 @@ class TeacherConfig:
     max_penetration: float = 0.004  # metres: a solve does not stop at the tolerance while a toe/heel point is deeper
     tolerance: float = 5e-3  # stop when a step lowers the cost by less than this fraction (1e-2: ~8 % faster, but up to 6 mm ground penetration left on G1)
     initial_damping: float = 1e-3
+    # The tolerance is relative to max(cost, this x frames). Robot-length thigh and shank made the
+    # targets more reachable: final costs fell 2-3x (GR1T2's walk 7.9 -> 3.1), and a purely
+    # relative stop then chased ever smaller absolute gains (194 factorisations for the 36
+    # shipped-clip solves instead of 175). With the floor: 160, and medians on 36 held-out
+    # clips x 12 robots within 0.1 mm and 0.006 PCC of the floorless solve.
+    tolerance_floor_per_frame: float = 0.02
 
 
 @functools.cache
@@ -151,7 +164,13 @@ class TeacherSolver:
         self.lower, self.upper = lo, hi
         self.w_pos = config.position_weight * robot.position_weights
         self.w_pos[robot.map_body_ids == tree.root_body] *= config.root_position_gain
-        self.w_rot = config.orientation_weight * robot.orientation_weights
+        self.w_rot = config.orientation_weight * robot.orientation_weights  # the frame-by-frame start
+        self.w_rot_coupled = self.w_rot  # the coupled solve
+        if config.recentre_orientations:
+            # Legs keep their weight: theirs fight the planted-foot and ground terms (x3 raised
+            # the jerk p95 of 24 held-out walks/runs by 6-17 %, and activity PCC moved both ways).
+            legs = np.array([j.split("_", 1)[-1] in LEG_JOINTS for j in robot.mapped_smpl_joints])
+            self.w_rot_coupled = self.w_rot * np.where(legs, 1.0, config.upper_body_orientation_gain)
         self.foot_ids = np.repeat(robot.foot_body_ids, 2)  # left toe, left heel, right toe, right heel
         self.foot_points = robot.foot_points.reshape(4, 3)
         self.compiled = kernel.compile_tree(tree, np.concatenate([robot.map_body_ids, self.foot_ids]))
@@ -217,7 +236,7 @@ class TeacherSolver:
         kernel.evaluate_frames(
             build, c.parent, c.fk_kind, c.body_pos, c.body_rot, c.joint_start, c.joint_end, c.joint_hinge,
             c.joint_axis, c.joint_anchor, c.joint_ref, c.root_body, c.column_ptr, c.columns, p, rot, q,
-            self.robot.map_body_ids, self.tracked_points, self.w_pos, self.w_rot, targets.positions,
+            self.robot.map_body_ids, self.tracked_points, self.w_pos, self.w_rot_coupled, targets.positions,
             targets.rotations, self.foot_ids, self.foot_points, planted, cfg.ground_weight,
             cfg.ground_model_margin, cfg.contact_height_weight, cfg.posture_weight, self.posture,
             work["cost"], work["hess"], work["grad"], work["foot_pos"], work["foot_jxy"],
@@ -268,7 +287,7 @@ class TeacherSolver:
         return system
 
     def _per_frame_start(self, targets: TeacherTargets, p, rot, q, steps: int | None = None,
-                         rows: np.ndarray | None = None):
+                         rows: np.ndarray | None = None, w_rot: np.ndarray | None = None):
         """A few Levenberg-Marquardt steps of every frame on its own (per-frame terms only: no
         smoothness, no sliding), accepted frame by frame (``kernel.per_frame_steps``). Each costs
         one dense n x n solve per frame instead of a factorisation of the coupled matrix, and
@@ -284,8 +303,8 @@ class TeacherSolver:
             cfg.per_frame_steps if steps is None else steps, rows, c.parent, c.fk_kind, c.body_pos,
             c.body_rot, c.joint_start, c.joint_end, c.joint_hinge, c.joint_axis, c.joint_anchor, c.joint_ref,
             c.root_body, c.column_ptr, c.columns, p, rot, q, self.robot.map_body_ids, self.tracked_points,
-            self.w_pos, self.w_rot, targets.positions, targets.rotations, self.foot_ids, self.foot_points,
-            planted, cfg.ground_weight, cfg.ground_model_margin, cfg.contact_height_weight,
+            self.w_pos, self.w_rot if w_rot is None else w_rot, targets.positions, targets.rotations,
+            self.foot_ids, self.foot_points, planted, cfg.ground_weight, cfg.ground_model_margin, cfg.contact_height_weight,
             cfg.posture_weight, self.posture, self.lower, self.upper, self.solved, self.absolute_damping,
             cfg.initial_damping, cost)
         return p, rot, q, cost
@@ -334,6 +353,30 @@ class TeacherSolver:
                 costs[idx] = new[take]
                 front = idx + direction
         return p, rot, q
+
+    def _recentred(self, targets: TeacherTargets, p, rot, q) -> TeacherTargets:
+        """The targets with each mapped body's orientation target turned by the clip's mean
+        offset between it and the body in the frame-by-frame start (the chordal mean over frames,
+        in the body frame).
+
+        The rest offsets relate the human's segments to the robot's links in one T-pose, but
+        where the positions put a link differs from that by a near-constant 10-30 deg (G1's
+        knees 16-21 deg, shoulders ~30; over the shipped walks and runs its leg offsets vary
+        by under 7 deg from clip to clip): different proportions, joint axes and tracked
+        points. An orientation term that fights that offset is a constant pull against the
+        positions; once it is removed, the term carries the human's rotation *changes*, which
+        is what the activity PCC measures. The start is position-driven (orientation weights
+        0.002-0.02), so it shows where the positions put each link. Measured on 24 held-out walks
+        and runs x 12 robots (with the robot-length thigh and shank, docs/teacher.md): keypoint
+        error lower on 11 robots, activity PCC higher on 10 (Atlas 0.74 -> 0.86, Berkeley 0.62 ->
+        0.73, OP3 0.75 -> 0.82)."""
+        c = self.compiled
+        summed = np.empty((len(self.robot.map_body_ids), 3, 3))
+        kernel.summed_rotation_offsets(c.parent, c.fk_kind, c.body_pos, c.body_rot, c.joint_start, c.joint_end,
+                                       c.joint_hinge, c.joint_axis, c.joint_anchor, c.joint_ref, c.root_body,
+                                       p, rot, q, self.robot.map_body_ids, targets.rotations, summed)
+        offset = geo.chordal_mean(summed[None], axis=0)  # (M, 3, 3)
+        return dataclasses.replace(targets, rotations=np.ascontiguousarray(targets.rotations @ offset))
 
     def _at_limit(self, grad: np.ndarray, q: np.ndarray) -> np.ndarray:
         """(T, n) unknowns to hold: joints at a limit whose descent direction points outward."""
@@ -384,9 +427,14 @@ class TeacherSolver:
         p, rot, q, costs = self._per_frame_start(targets, p, rot, q)
         if cfg.reseed_jumps:
             p, rot, q = self._reseed_jumps(targets, p, rot, q, costs)
+        if cfg.recentre_orientations:
+            targets = self._recentred(targets, p, rot, q)
+            if cfg.recentred_steps:
+                p, rot, q, _ = self._per_frame_start(targets, p, rot, q, cfg.recentred_steps, w_rot=self.w_rot_coupled)
         cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN, work=work)
         error = work["keypoint_error"].copy()  # per frame, of the current state (the compiled kernel's FK)
         have_hessian, fresh = True, False
+        cost_floor = max(1e-12, cfg.tolerance_floor_per_frame * len(p))
         factor, frozen, reuses, factorisations, accepted = None, np.zeros(0, dtype=np.int64), 0, 0, 0
         sunk = False  # a toe/heel point deeper than max_penetration after the last accepted step
         for step in range(2 * cfg.max_steps):
@@ -417,7 +465,7 @@ class TeacherSolver:
             # under the tolerance: the solve then stops after this step (the gain it predicts,
             # -g.delta, was within a factor 0.5-1 of the actual one on the last steps of the
             # shipped clips' solves), and the blocks would go unused.
-            predicted_gain = -float(flat_grad @ delta[:, self.solved].ravel()) / max(cost, 1e-12)
+            predicted_gain = -float(flat_grad @ delta[:, self.solved].ravel()) / max(cost, cost_floor)
             speculate = fresh and accepted + 1 < cfg.fresh_steps and predicted_gain >= cfg.tolerance
             for scale in (1.0, 0.5, 0.25) if fresh else (1.0,):
                 candidate = self._step(p, rot, q, delta, scale)
@@ -435,7 +483,7 @@ class TeacherSolver:
                 continue
             if scale < 1.0 and fresh:
                 damping *= 4.0  # the model over-reached: damp the next factorisation more
-            improvement = (cost - new_cost) / max(cost, 1e-12)
+            improvement = (cost - new_cost) / max(cost, cost_floor)
             p, rot, q = candidate
             error = work["keypoint_error"].copy()  # from the evaluation of the accepted state
             accepted += 1

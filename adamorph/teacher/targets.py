@@ -5,6 +5,15 @@ factor (legs, torso, arms), and the pelvis trajectory by the leg factor, so stri
 the legs and a planted human foot stays planted after scaling. Each factor is the robot file's
 segment ratio (robot / SMPL-neutral) times neutral stature / subject stature (from betas).
 
+Thigh and shank are scaled on their own, to the robot's lengths between the tracked hip, knee
+and ankle points (``LENGTH_MATCHED_BONES``). With one leg factor, a robot whose thigh:shank ratio
+differs from the subject's could only reach the knee and ankle targets with other joint angles
+than the human's, and the point calibration had moved the knee points 3-13 cm off the knee
+axis to fit them; a point off the axis circles the knee as it flexes, so the hip swung further
+than the human's to keep it on target (Berkeley: hip pitch over 1.11 rad peak to peak where
+the human's hip turns through 0.72). The knee points now sit on the knee axis (robot files and
+``calibrate``), and the bones take the robot's lengths.
+
 Orientation targets are the joints' global rotations, except at the elbows: SMPL's elbow
 rotation carries the forearm's twist (pronation), while every robot here twists the forearm in
 a wrist joint *after* its elbow link (or not at all). Tracking the full elbow rotation made the
@@ -38,6 +47,8 @@ SEGMENT_OF_JOINT = {
     **{j: "legs" for j in SMPL_BODY_JOINTS if any(k in j for k in ("hip", "knee", "ankle", "foot"))},
     **{j: "arms" for j in SMPL_BODY_JOINTS if any(k in j for k in ("shoulder", "elbow", "wrist"))},
 }
+# Joints whose bone (parent -> joint) gets the robot's own length between the tracked points.
+LENGTH_MATCHED_BONES = ("left_knee", "right_knee", "left_ankle", "right_ankle")
 TWIST_FREE_JOINTS = ("left_elbow", "right_elbow")  # orientation target without the twist about the bone
 FLAT_FOOT_SIGMA_S = 2.0 / 30.0  # low-pass of the contact mask that blends planted feet to a level roll
 NEUTRAL_STATURE_M = 1.721  # embedded SMPL-X neutral body at beta = 0 (skeleton.load_embedded_body_model)
@@ -59,13 +70,33 @@ def segment_scales(clip: HumanClip, robot: Robot) -> dict[str, float]:
     return {seg: float(robot.spec.scale[seg]) * subject for seg in ("legs", "torso", "arms")}
 
 
-def scale_down_the_tree(joint_positions: np.ndarray, scales: dict[str, float]) -> np.ndarray:
-    """Chain scaling: root by the leg factor, every bone by its segment's factor."""
+def bone_scales(clip: HumanClip, robot: Robot, tracked_points: np.ndarray | None = None) -> dict[int, float]:
+    """{joint index: robot bone length / subject bone length} for ``LENGTH_MATCHED_BONES`` whose
+    both ends the robot tracks; lengths between the tracked points (the robot file's, or
+    ``tracked_points``) at the default posture."""
+    points = robot.tracked_points if tracked_points is None else np.asarray(tracked_points, dtype=np.float64)
+    pos, rot = robot.fk(np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0, 0.0]]), robot.default_dof_pos[None])
+    world = pos[0] + np.einsum("mij,mj->mi", rot[0], points)
+    mapped = list(robot.mapped_smpl_joints)
+    out = {}
+    for joint in LENGTH_MATCHED_BONES:
+        parent = SMPL_BODY_JOINTS[SMPL_BODY_PARENTS[JOINT_INDEX[joint]]]
+        human = float(np.linalg.norm(clip.rest_offsets[JOINT_INDEX[joint]]))
+        if joint in mapped and parent in mapped and human > 1e-6:
+            out[JOINT_INDEX[joint]] = float(np.linalg.norm(world[mapped.index(joint)] - world[mapped.index(parent)])) / human
+    return out
+
+
+def scale_down_the_tree(joint_positions: np.ndarray, scales: dict[str, float],
+                        bones: dict[int, float] | None = None) -> np.ndarray:
+    """Chain scaling: root by the leg factor, every bone by its own factor in ``bones`` or else
+    by its segment's."""
+    bones = bones or {}
     scaled = np.empty_like(joint_positions)
     scaled[:, 0] = joint_positions[:, 0] * scales["legs"]
     for j in range(1, NUM_BODY_JOINTS):
         parent = SMPL_BODY_PARENTS[j]
-        factor = scales[SEGMENT_OF_JOINT.get(SMPL_BODY_JOINTS[j], "torso")]
+        factor = bones.get(j, scales[SEGMENT_OF_JOINT.get(SMPL_BODY_JOINTS[j], "torso")])
         scaled[:, j] = scaled[:, parent] + factor * (joint_positions[:, j] - joint_positions[:, parent])
     return scaled
 
@@ -128,10 +159,12 @@ def level_planted_feet(rotations: np.ndarray, robot: Robot, contacts: np.ndarray
             rotations[:, m] = geo.axis_angle_to_matrix(forward * (roll * blend)[:, None]) @ rotations[:, m]
 
 
-def build_targets(clip: HumanClip, robot: Robot) -> TeacherTargets:
+def build_targets(clip: HumanClip, robot: Robot, tracked_points: np.ndarray | None = None) -> TeacherTargets:
+    """The teacher's targets for ``robot``; ``tracked_points`` (M, 3) stands in for the robot
+    file's points where the bone lengths are measured (a calibration in progress)."""
     global_rot, global_pos = clip.global_joints()
     scales = segment_scales(clip, robot)
-    scaled = scale_down_the_tree(global_pos, scales)
+    scaled = scale_down_the_tree(global_pos, scales, bone_scales(clip, robot, tracked_points))
     if robot.spec.shoulder_half_width_m is not None:
         widen_shoulders(clip, scaled, global_rot, scales, robot.spec.shoulder_half_width_m)
     contacts = detect_foot_contacts(global_pos, clip.fps)

@@ -81,3 +81,24 @@ def test_euler_matches_scipy_for_every_order():
     for order in ("ZXY", "XYZ", "YZX", "ZYX", "XZY", "YXZ"):
         expected = Rotation.from_euler(order, angles, degrees=True).as_matrix()
         np.testing.assert_allclose(geo.euler_to_matrix(angles, order), expected, atol=1e-13)
+
+
+def test_chordal_mean_is_the_nearest_rotation_to_the_sum():
+    rng = np.random.default_rng(3)
+    centre = Rotation.random(random_state=4)
+    spread = Rotation.from_rotvec(rng.normal(scale=0.2, size=(2, 50, 3)))
+    mats = (centre * spread).as_matrix().reshape(2, 50, 3, 3)  # two batches
+    mean = geo.chordal_mean(mats, axis=1)
+    assert mean.shape == (2, 3, 3)
+    np.testing.assert_allclose(mean @ np.swapaxes(mean, -1, -2), np.broadcast_to(np.eye(3), (2, 3, 3)), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(mean), 1.0)
+    for b in range(2):
+        # SciPy's quaternion mean: a different (quaternion chordal) criterion, equal to within
+        # a fraction of a degree for a 0.2 rad spread.
+        scipy_mean = Rotation.from_matrix(mats[b]).mean().as_matrix()
+        assert np.degrees(geo.geodesic_angle(mean[b], scipy_mean)) < 0.5
+        # and it is the minimiser: any small turn away raises the summed squared distance
+        cost = lambda r: ((mats[b] - r) ** 2).sum()
+        for turn in Rotation.from_rotvec(rng.normal(scale=0.01, size=(5, 3))).as_matrix():
+            assert cost(mean[b]) < cost(turn @ mean[b])
+    np.testing.assert_allclose(geo.chordal_mean(np.stack([centre.as_matrix()] * 3)), centre.as_matrix(), atol=1e-12)

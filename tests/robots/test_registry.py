@@ -81,3 +81,21 @@ def test_registry_hash_is_stable_and_content_sensitive(tmp_path):
     target = tmp_path / "unitree_g1.toml"
     target.write_text(target.read_text() + "\n# edited\n")
     assert registry_hash(tmp_path) != registry_hash()
+
+
+def test_knee_points_sit_on_the_knee_axis(robot):
+    """A knee point off the knee's hinge axis circles the knee as it flexes, and the hip then
+    swings further than the human's to keep it on its target (see ``teacher.targets``)."""
+    model = robot.model
+    for joint, body, point in zip(robot.mapped_smpl_joints, robot.map_body_ids, robot.tracked_points):
+        if joint not in ("left_knee", "right_knee"):
+            continue
+        hinges = [j for j in range(model.body_jntadr[body], model.body_jntadr[body] + model.body_jntnum[body])
+                  if model.jnt_type[j] == 3]  # mjJNT_HINGE
+        assert hinges, f"{robot.name}: {joint}'s body has no hinge"
+        distances = []
+        for j in hinges:
+            axis = model.jnt_axis[j] / np.linalg.norm(model.jnt_axis[j])
+            offset = point - model.jnt_pos[j]
+            distances.append(np.linalg.norm(offset - axis * (offset @ axis)))
+        assert min(distances) < 1e-4, (robot.name, joint, min(distances))  # file precision: 0.1 mm

@@ -3,7 +3,7 @@ import numpy as np
 from adamorph.motion.load import load_motion
 from adamorph.robots.registry import get_robot
 from adamorph.teacher import TeacherSolver, build_targets
-from adamorph.teacher.calibrate import calibrate_points, write_points
+from adamorph.teacher.calibrate import calibrate_points, onto_knee_axes, write_points
 from adamorph.robots.spec import parse_robot_file
 from tests.conftest import RUN, WAVE, WALK_NORMAL
 
@@ -19,6 +19,9 @@ def test_calibration_helps_on_a_held_out_clip():
     after = TeacherSolver(robot, tracked_points=calibrated).solve(targets).keypoint_error_m.mean()
     assert after < 0.7 * before
     assert np.linalg.norm(calibrated, axis=1).max() <= 0.30 + 1e-9
+    knees = [robot.mapped_smpl_joints.index(j) for j in ("left_knee", "right_knee")]
+    np.testing.assert_allclose(onto_knee_axes(robot, calibrated), calibrated, atol=1e-12)  # moved along the axis only
+    assert np.abs(calibrated[knees] - zero[knees]).max() > 1e-3  # ... but moved
 
 
 def test_write_points_round_trips(tmp_path):

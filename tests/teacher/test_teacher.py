@@ -160,10 +160,10 @@ def test_compiled_normal_equations_equal_numpy_jacobians(name):
     w_z = solver.config.ground_weight * (z < 0)
     w_z_model = solver.config.ground_weight * (z < solver.config.ground_model_margin)
     hess = (np.einsum("tmin,m,tmik->tnk", jp[:, :m], solver.w_pos, jp[:, :m])
-            + np.einsum("tmin,m,tmik->tnk", jr[:, :m], solver.w_rot, jr[:, :m])
+            + np.einsum("tmin,m,tmik->tnk", jr[:, :m], solver.w_rot_coupled, jr[:, :m])
             + np.einsum("tcn,tc,tck->tnk", jp[:, m:, 2], w_z_model, jp[:, m:, 2]))
     grad = (np.einsum("tmin,m,tmi->tn", jp[:, :m], solver.w_pos, e_pos)
-            + np.einsum("tmin,m,tmi->tn", jr[:, :m], solver.w_rot, e_rot)
+            + np.einsum("tmin,m,tmi->tn", jr[:, :m], solver.w_rot_coupled, e_rot)
             + np.einsum("tcn,tc,tc->tn", jp[:, m:, 2], w_z, z))
     dof = np.arange(6, solver.n)
     hess[:, dof, dof] += solver.config.posture_weight
@@ -181,7 +181,9 @@ def test_fused_per_frame_steps_equal_step_by_step(name):
     that is not a multiple of the chunk, a subset of target rows, joints at their limits."""
     robot = get_robot(name)
     targets = build_targets(load_motion(WALK_NORMAL), robot)
-    solver = TeacherSolver(robot)
+    # The start and the coupled terms (``_frame_terms``) share their orientation weights only
+    # without the re-centring, which raises the upper body's for the coupled solve.
+    solver = TeacherSolver(robot, TeacherConfig(recentre_orientations=False))
     rows = np.r_[np.arange(0, kernel.FRAME_CHUNK + 9), [120, 7, 7]].astype(np.int64)
     p, rot, q = (a[rows] for a in solver._initial_state(targets))
     q[:, ::3] = solver.upper[::3]  # a third of the joints at their upper limit: the held-joint rule matters
@@ -521,12 +523,13 @@ def test_root_speed_is_measured_at_the_robot_pelvis(walk):
     np.testing.assert_allclose(consistency_signals(walk, robot, traj)["root_speed"][1], speed(pelvis, traj.fps))
 
 
-@pytest.mark.parametrize(("clip_path", "name"), [(WAVE, "fourier_gr3"), (BYE, "pal_talos"), (WALK, "atlas")])
+@pytest.mark.parametrize(("clip_path", "name"), [(WAVE, "fourier_gr3"), (BYE, "pal_talos"), (RAISE_HANDS, "atlas")])
 def test_reseeding_removes_ik_branch_jumps(clip_path, name):
     """Frames solved on their own land on different IK branches, and the coupled solve kept
-    those jumps: without re-seeding GR3 on the wave, TALOS on the bye and Atlas on the proud walk
-    moved a joint at 17.7-20.6 rad/s (measured); with it at most 5.9-7.5, and keypoint error is
-    no higher. (Apollo's and Atlas's jumps on the bye went with the arm rest offsets that asked
+    those jumps: without re-seeding GR3 on the wave, TALOS on the bye and Atlas raising both
+    hands moved a joint at 23-36 rad/s (measured); with it at most 2.5-7.1, and keypoint error
+    is no higher. (Atlas's proud walk, the case here before the orientation re-centring, no
+    longer jumps.) (Apollo's and Atlas's jumps on the bye went with the arm rest offsets that asked
     for a twisted forearm.)"""
     clip = load_motion(clip_path)
     robot = get_robot(name)
@@ -552,7 +555,9 @@ def test_solve_goes_on_while_a_foot_is_in_the_ground():
     targets = build_targets(load_motion(WALK), robot)
     depth = {}
     for guard in (False, True):
-        config = TeacherConfig(max_penetration=0.004 if guard else np.inf)
+        # Without the orientation re-centring, whose solve of this clip stops with 1.7 mm
+        # left either way: the rule is tested where it acts.
+        config = TeacherConfig(max_penetration=0.004 if guard else np.inf, recentre_orientations=False)
         depth[guard] = -foot_points_world(robot, TeacherSolver(robot, config).solve(targets))[..., 2].min()
     assert depth[False] > 0.010, depth  # the stop this test is about
     assert depth[True] < 0.004, depth
@@ -596,3 +601,59 @@ def test_planted_feet_stand_level(walk, monkeypatch):
         rolls[level] = evaluate(walk, robot, traj, targets.contacts, check_self_collision=False)["planted_roll_deg"]
     assert rolls[False] > 3.0, rolls
     assert rolls[True] < 2.0, rolls
+
+
+@pytest.mark.parametrize("name", ["berkeley_humanoid", "fourier_gr1t2"])
+def test_thigh_and_shank_take_the_robots_lengths(name):
+    """The scaled human's hip->knee and knee->ankle bones measure the robot's distances between
+    its tracked points (default posture); the rest of the leg keeps the leg factor."""
+    from adamorph.motion.skeleton import JOINT_INDEX
+
+    robot = get_robot(name)
+    clip = load_motion(WALK_NORMAL)
+    targets = build_targets(clip, robot)
+    pos, rot = robot.fk(np.zeros((1, 3)), np.array([[1.0, 0, 0, 0]]), robot.default_dof_pos[None])
+    points = pos[0] + np.einsum("mij,mj->mi", rot[0], robot.tracked_points)
+    mapped = list(robot.mapped_smpl_joints)
+    for side in ("left", "right"):
+        for parent, child in (("hip", "knee"), ("knee", "ankle")):
+            a, b = f"{side}_{parent}", f"{side}_{child}"
+            human = np.linalg.norm(targets.human_positions[:, JOINT_INDEX[b]] - targets.human_positions[:, JOINT_INDEX[a]], axis=1)
+            np.testing.assert_allclose(human, np.linalg.norm(points[mapped.index(b)] - points[mapped.index(a)]), rtol=1e-9)
+        foot = np.linalg.norm(targets.human_positions[:, JOINT_INDEX[f"{side}_foot"]]
+                              - targets.human_positions[:, JOINT_INDEX[f"{side}_ankle"]], axis=1)
+        np.testing.assert_allclose(foot, targets.segment_scale["legs"] * np.linalg.norm(clip.rest_offsets[JOINT_INDEX[f"{side}_foot"]]), rtol=1e-9)
+
+
+def test_recentred_targets_have_no_mean_offset_from_the_start():
+    """_recentred turns each orientation target by the clip's mean offset from the start's links,
+    so that offset's chordal mean is the identity afterwards; positions are untouched."""
+    robot = get_robot("unitree_g1")
+    targets = build_targets(load_motion(WALK_NORMAL), robot)
+    solver = TeacherSolver(robot)
+    p, rot, q = solver._initial_state(targets)
+    p, rot, q, _ = solver._per_frame_start(targets, p, rot, q)
+    _, links = robot.fk(p, geo.matrix_to_quat_wxyz(rot), q)
+    before = geo.chordal_mean(np.swapaxes(targets.rotations, -1, -2) @ links)
+    assert np.degrees(geo.geodesic_angle(before, np.eye(3))).max() > 10.0  # there is an offset to remove
+    recentred = solver._recentred(targets, p, rot, q)
+    after = geo.chordal_mean(np.swapaxes(recentred.rotations, -1, -2) @ links)
+    np.testing.assert_allclose(after, np.broadcast_to(np.eye(3), after.shape), atol=1e-9)
+    assert recentred.positions is targets.positions
+    assert np.abs(targets.rotations - build_targets(load_motion(WALK_NORMAL), robot).rotations).max() == 0  # input kept
+
+
+@pytest.mark.parametrize("name", ["unitree_g1", "fourier_gr1t2"])
+def test_recentring_raises_activity_pcc_on_the_wave(name):
+    """Measured on the shipped wave clip: activity PCC G1 0.69 -> 0.88, GR1T2 0.49 -> 0.67 with
+    the re-centred targets (and the upper body's doubled weight), keypoint error +2.4 / -0.3 mm."""
+    clip = load_motion(WAVE)
+    robot = get_robot(name)
+    targets = build_targets(clip, robot)
+    result = {}
+    for recentre in (False, True):
+        traj = TeacherSolver(robot, TeacherConfig(recentre_orientations=recentre)).solve(targets)
+        result[recentre] = evaluate(clip, robot, traj, targets.contacts, check_self_collision=False)
+    assert result[True]["activity_pcc"] > result[False]["activity_pcc"] + 0.15, result
+    assert result[True]["activity_pcc"] > 0.62, result
+    assert result[True]["keypoint_error_mm"] < result[False]["keypoint_error_mm"] + 3.0, result
