@@ -26,7 +26,10 @@ frame-by-frame start and the coupled solve, frames that jumped to another IK bra
 neighbours are re-solved frame by frame from the neighbours' joints (``_reseed_jumps``). The
 first guess of every frame is the human pelvis pose itself, not the previous frame's answer, so
 there is no warm start to derail (GMR's large-initial-yaw failure); the re-seeding takes a
-neighbour's joints only where the frame's own cost stays within 5 %.
+neighbour's joints only where the frame's own cost stays within 5 %. The coupled solve tracks
+orientation targets re-centred on the frame-by-frame start (``_recentred``): each body's mean
+offset between its target and where the positions put it is removed, and the upper body's
+orientation weights are doubled.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ from adamorph.robots.robot import Robot
 from adamorph.robots.trajectory import RobotTrajectory
 from adamorph.teacher import kernel
 from adamorph.teacher.collisions import SelfCollisionTerm
-from adamorph.teacher.targets import TeacherTargets
+from adamorph.teacher.targets import TeacherTargets, level_planted_feet
 
 
 COST, GRADIENT, HESSIAN = 0, 1, 2  # what an evaluation builds (kernel.evaluate_frames' build)
@@ -376,7 +379,12 @@ class TeacherSolver:
                                        c.joint_hinge, c.joint_axis, c.joint_anchor, c.joint_ref, c.root_body,
                                        p, rot, q, self.robot.map_body_ids, targets.rotations, summed)
         offset = geo.chordal_mean(summed[None], axis=0)  # (M, 3, 3)
-        return dataclasses.replace(targets, rotations=np.ascontiguousarray(targets.rotations @ offset))
+        rotations = np.ascontiguousarray(targets.rotations @ offset)
+        # The foot targets are levelled again while planted (flat soles, see
+        # ``level_planted_feet``): re-centring brought back the start's mean roll (Apollo's
+        # planted soles rolled 17-19 deg on whole takes, 3-6 before).
+        level_planted_feet(rotations, self.robot, targets.contacts, targets.fps)
+        return dataclasses.replace(targets, rotations=rotations)
 
     def _at_limit(self, grad: np.ndarray, q: np.ndarray) -> np.ndarray:
         """(T, n) unknowns to hold: joints at a limit whose descent direction points outward."""

@@ -589,13 +589,15 @@ def test_planted_feet_stand_level(walk, monkeypatch):
     points, on the sole's centre line, do not hold the roll: robots stood on one edge of the sole
     (median |roll| while planted 3.9-6.6 deg on this walk, measured). The foot targets are now
     levelled about the heel-toe axis while planted."""
+    from adamorph.teacher import solver as solver_module
     from adamorph.teacher import targets as targets_module
 
     robot = get_robot("unitree_g1")
     rolls = {}
     for level in (True, False):
-        if not level:
+        if not level:  # neither in the targets nor again after the solver's re-centring
             monkeypatch.setattr(targets_module, "level_planted_feet", lambda *args: None)
+            monkeypatch.setattr(solver_module, "level_planted_feet", lambda *args: None)
         targets = targets_module.build_targets(walk, robot)
         traj = TeacherSolver(robot).solve(targets)
         rolls[level] = evaluate(walk, robot, traj, targets.contacts, check_self_collision=False)["planted_roll_deg"]
@@ -627,7 +629,8 @@ def test_thigh_and_shank_take_the_robots_lengths(name):
 
 def test_recentred_targets_have_no_mean_offset_from_the_start():
     """_recentred turns each orientation target by the clip's mean offset from the start's links,
-    so that offset's chordal mean is the identity afterwards; positions are untouched."""
+    so that offset's chordal mean is the identity afterwards (foot bodies: before their planted
+    frames are levelled again); positions are untouched."""
     robot = get_robot("unitree_g1")
     targets = build_targets(load_motion(WALK_NORMAL), robot)
     solver = TeacherSolver(robot)
@@ -638,7 +641,9 @@ def test_recentred_targets_have_no_mean_offset_from_the_start():
     assert np.degrees(geo.geodesic_angle(before, np.eye(3))).max() > 10.0  # there is an offset to remove
     recentred = solver._recentred(targets, p, rot, q)
     after = geo.chordal_mean(np.swapaxes(recentred.rotations, -1, -2) @ links)
-    np.testing.assert_allclose(after, np.broadcast_to(np.eye(3), after.shape), atol=1e-9)
+    feet = np.isin(robot.map_body_ids, robot.foot_body_ids)  # levelled again while planted
+    assert feet.any() and not feet.all()
+    np.testing.assert_allclose(after[~feet], np.broadcast_to(np.eye(3), after[~feet].shape), atol=1e-9)
     assert recentred.positions is targets.positions
     assert np.abs(targets.rotations - build_targets(load_motion(WALK_NORMAL), robot).rotations).max() == 0  # input kept
 
@@ -657,3 +662,22 @@ def test_recentring_raises_activity_pcc_on_the_wave(name):
     assert result[True]["activity_pcc"] > result[False]["activity_pcc"] + 0.15, result
     assert result[True]["activity_pcc"] > 0.62, result
     assert result[True]["keypoint_error_mm"] < result[False]["keypoint_error_mm"] + 3.0, result
+
+
+def test_recentred_feet_stay_level_while_planted(monkeypatch):
+    """Re-centring turns the foot targets by the start's mean offset, roll included, which undid
+    the levelling of planted soles; the recentred targets are levelled again. Apollo on the
+    wave (measured): planted roll 1.5 deg, 9.6 without the second levelling, 3.9 without
+    re-centring."""
+    import adamorph.teacher.solver as solver_module
+
+    clip = load_motion(WAVE)
+    robot = get_robot("apptronik_apollo")
+    targets = build_targets(clip, robot)
+    roll = {}
+    for relevel in (True, False):
+        if not relevel:
+            monkeypatch.setattr(solver_module, "level_planted_feet", lambda *args, **kwargs: None)
+        traj = TeacherSolver(robot).solve(targets)
+        roll[relevel] = evaluate(clip, robot, traj, targets.contacts, check_self_collision=False)["planted_roll_deg"]
+    assert roll[True] < 3.0 and roll[False] > roll[True] + 4.0, roll
