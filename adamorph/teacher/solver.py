@@ -46,7 +46,7 @@ from adamorph.robots.robot import Robot
 from adamorph.robots.trajectory import RobotTrajectory
 from adamorph.teacher import kernel
 from adamorph.teacher.collisions import SelfCollisionTerm
-from adamorph.teacher.targets import TeacherTargets, level_planted_feet
+from adamorph.teacher.targets import SEGMENT_OF_JOINT, TeacherTargets, level_planted_feet
 
 
 COST, GRADIENT, HESSIAN = 0, 1, 2  # what an evaluation builds (kernel.evaluate_frames' build)
@@ -61,7 +61,6 @@ RESEED_SPIKE = 2.0  # ... and this many times its steps before and after is a ju
 RESEED_SLACK = 0.05  # how much higher a frame's own cost may get to stay on its neighbour's branch (0.2 let ground penetration in: 13.8 mm on Atlas's walk)
 RESEED_SWEEPS = 2  # forward + backward pass pairs
 RESEED_SPAN = 30  # frames one front walks at most
-LEG_JOINTS = ("hip", "knee", "ankle", "foot")  # SMPL joint names without their side
 RESEED_STEPS = 2  # LM steps per re-solved frame
 SELF_COLLISION_WEIGHT = 100.0  # `adamorph ik --avoid-self-collision` (measured: 126 -> 10 frames on G1's walk)
 
@@ -172,7 +171,7 @@ class TeacherSolver:
         if config.recentre_orientations:
             # Legs keep their weight: theirs fight the planted-foot and ground terms (x3 raised
             # the jerk p95 of 24 held-out walks/runs by 6-17 %, and activity PCC moved both ways).
-            legs = np.array([j.split("_", 1)[-1] in LEG_JOINTS for j in robot.mapped_smpl_joints])
+            legs = np.array([SEGMENT_OF_JOINT.get(j) == "legs" for j in robot.mapped_smpl_joints])
             self.w_rot_coupled = self.w_rot * np.where(legs, 1.0, config.upper_body_orientation_gain)
         self.foot_ids = np.repeat(robot.foot_body_ids, 2)  # left toe, left heel, right toe, right heel
         self.foot_points = robot.foot_points.reshape(4, 3)
@@ -307,8 +306,8 @@ class TeacherSolver:
             c.body_rot, c.joint_start, c.joint_end, c.joint_hinge, c.joint_axis, c.joint_anchor, c.joint_ref,
             c.root_body, c.column_ptr, c.columns, p, rot, q, self.robot.map_body_ids, self.tracked_points,
             self.w_pos, self.w_rot if w_rot is None else w_rot, targets.positions, targets.rotations,
-            self.foot_ids, self.foot_points, planted, cfg.ground_weight, cfg.ground_model_margin, cfg.contact_height_weight,
-            cfg.posture_weight, self.posture, self.lower, self.upper, self.solved, self.absolute_damping,
+            self.foot_ids, self.foot_points, planted, cfg.ground_weight, cfg.ground_model_margin,
+            cfg.contact_height_weight, cfg.posture_weight, self.posture, self.lower, self.upper, self.solved, self.absolute_damping,
             cfg.initial_damping, cost)
         return p, rot, q, cost
 
@@ -378,7 +377,7 @@ class TeacherSolver:
         kernel.summed_rotation_offsets(c.parent, c.fk_kind, c.body_pos, c.body_rot, c.joint_start, c.joint_end,
                                        c.joint_hinge, c.joint_axis, c.joint_anchor, c.joint_ref, c.root_body,
                                        p, rot, q, self.robot.map_body_ids, targets.rotations, summed)
-        offset = geo.chordal_mean(summed[None], axis=0)  # (M, 3, 3)
+        offset = geo.chordal_mean(summed[None], axis=0)  # (M, 3, 3); the kernel already summed
         rotations = np.ascontiguousarray(targets.rotations @ offset)
         # The foot targets are levelled again while planted (flat soles, see
         # ``level_planted_feet``): re-centring brought back the start's mean roll (Apollo's

@@ -8,7 +8,7 @@ segment ratio (robot / SMPL-neutral) times neutral stature / subject stature (fr
 Thigh and shank are scaled on their own, to the robot's lengths between the tracked hip, knee
 and ankle points (``LENGTH_MATCHED_BONES``). With one leg factor, a robot whose thigh:shank ratio
 differs from the subject's could only reach the knee and ankle targets with other joint angles
-than the human's, and the point calibration had moved the knee points 3-13 cm off the knee
+than the human's, and the point calibration had moved the knee points 2-14 cm off the knee
 axis to fit them; a point off the axis circles the knee as it flexes, so the hip swung further
 than the human's to keep it on target (Berkeley: hip pitch over 1.11 rad peak to peak where
 the human's hip turns through 0.72). The knee points now sit on the knee axis (robot files and
