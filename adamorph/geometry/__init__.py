@@ -41,6 +41,7 @@ __all__ = [
     "canonical_quat_wxyz",
     "wahba",
     "chordal_mean",
+    "nearest_rotation",
 ]
 
 
@@ -255,18 +256,20 @@ def wahba(src_dirs: np.ndarray, dst_dirs: np.ndarray, weights: np.ndarray | None
     src = np.asarray(src_dirs, dtype=np.float64)
     dst = np.asarray(dst_dirs, dtype=np.float64)
     w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=np.float64)
-    cov = (dst * w[:, None]).T @ src
-    u, _, vt = np.linalg.svd(cov)
+    return nearest_rotation((dst * w[:, None]).T @ src)
+
+
+def nearest_rotation(mats: np.ndarray) -> np.ndarray:
+    """The rotation nearest (Frobenius norm) to each (..., 3, 3) matrix: the SVD's U V^T, with
+    the least-significant axis flipped where that would be a reflection."""
+    u, _, vt = np.linalg.svd(np.asarray(mats, dtype=np.float64))
     d = np.sign(np.linalg.det(u @ vt))
-    return u @ np.diag([1.0, 1.0, d]) @ vt
+    u = u.copy()
+    u[..., :, 2] *= d[..., None]
+    return u @ vt
 
 
 def chordal_mean(mats: np.ndarray, axis: int = 0) -> np.ndarray:
     """The rotation nearest (Frobenius norm) to the sum of ``mats`` along ``axis``: the chordal
     L2 mean, argmin_R sum_k |R - R_k|_F^2. Batched over the other leading axes."""
-    total = np.asarray(mats, dtype=np.float64).sum(axis=axis)
-    u, _, vt = np.linalg.svd(total)
-    d = np.sign(np.linalg.det(u @ vt))
-    u = u.copy()
-    u[..., :, 2] *= d[..., None]  # a reflection would be nearer: flip the least-significant axis
-    return u @ vt
+    return nearest_rotation(np.asarray(mats, dtype=np.float64).sum(axis=axis))

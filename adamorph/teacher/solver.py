@@ -377,7 +377,7 @@ class TeacherSolver:
         kernel.summed_rotation_offsets(c.parent, c.fk_kind, c.body_pos, c.body_rot, c.joint_start, c.joint_end,
                                        c.joint_hinge, c.joint_axis, c.joint_anchor, c.joint_ref, c.root_body,
                                        p, rot, q, self.robot.map_body_ids, targets.rotations, summed)
-        offset = geo.chordal_mean(summed[None], axis=0)  # (M, 3, 3); the kernel already summed
+        offset = geo.nearest_rotation(summed)  # (M, 3, 3): the chordal mean of the summed offsets
         rotations = np.ascontiguousarray(targets.rotations @ offset)
         # The foot targets are levelled again while planted (flat soles, see
         # ``level_planted_feet``): re-centring brought back the start's mean roll (Apollo's
