@@ -24,7 +24,7 @@ def load_human(path: Path, options: LoadOptions = LoadOptions()) -> HumanClip:
 def metrics_table(clip: HumanClip, results: dict[str, TeacherResult]) -> dict[str, dict[str, float]]:
     table = {}
     for name, result in results.items():
-        row = evaluate(clip, get_robot(name), result.trajectory, result.targets.contacts)
+        row = evaluate(clip, get_robot(name), result.trajectory, result.targets.planted_points())
         row["robot_frames_per_s"] = clip.num_frames / result.seconds if result.seconds > 0 else float("nan")
         table[name] = row
     return table

@@ -162,7 +162,13 @@ def envelope(signal: np.ndarray, fps: float) -> np.ndarray:
 
 def evaluate(clip: HumanClip, robot: Robot, traj: RobotTrajectory, contacts: np.ndarray | None = None,
              check_self_collision: bool = True) -> dict[str, float]:
-    """All metrics of one robot trajectory against its source clip."""
+    """All metrics of one robot trajectory against its source clip.
+
+    ``contacts``: the human's planted mask, per foot (T, 2) [left, right] or per contact point
+    (T, 4) [left toe, left heel, right toe, right heel] (``TeacherTargets.planted_points``).
+    Skating is measured on the planted points only: with per-point contacts a heel rising at
+    push-off while the toe is still down is not sliding. Planted height and roll are per foot
+    (a foot is planted while either of its points is)."""
     fps = traj.fps
     out: dict[str, float] = {}
     out["keypoint_error_mm"] = float(traj.keypoint_error_m.mean() * 1000) if traj.keypoint_error_m.size else float("nan")
@@ -174,7 +180,11 @@ def evaluate(clip: HumanClip, robot: Robot, traj: RobotTrajectory, contacts: np.
     feet = foot_points_world(robot, traj)
     out["penetration_mm"] = float(max(0.0, -feet[..., 2].min()) * 1000)
     if contacts is not None and len(contacts) > 1:
-        planted = np.repeat(contacts, 2, axis=1)
+        contacts = np.asarray(contacts, dtype=bool)
+        if contacts.shape[1] == 4:
+            planted, contacts = contacts, contacts.reshape(-1, 2, 2).any(axis=2)
+        else:
+            planted = np.repeat(contacts, 2, axis=1)
         both = planted[1:] & planted[:-1]
         slide = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1) * fps
         out["foot_skate_mps"] = float(slide[both].mean()) if both.any() else 0.0

@@ -58,7 +58,7 @@ def score_trajectories(clip: HumanClip, trajectories: dict[str, RobotTrajectory]
                                     f"{clip.num_frames}")
         targets = build_targets(clip, robot)
         fresh = replace(traj, keypoint_error_m=keypoint_error(robot, traj, targets.positions))
-        table[name] = evaluate(clip, robot, fresh, targets.contacts, check_self_collision=self_collision)
+        table[name] = evaluate(clip, robot, fresh, targets.planted_points(), check_self_collision=self_collision)
     return table
 
 

@@ -209,7 +209,7 @@ def _label(task: _Task) -> tuple[str, Path, int | None, str]:
             targets = build_targets(clip, robot)
             trajectory = TeacherSolver(robot, task.config).solve(targets)
             trajectories.append(trajectory)
-            metrics[name] = evaluate(clip, robot, trajectory, targets.contacts, check_self_collision=False)
+            metrics[name] = evaluate(clip, robot, trajectory, targets.planted_points(), check_self_collision=False)
         attrs = {"source_file": str(task.source), "source_sha256": task.source_sha256, "producer": "teacher",
                  "settings_hash": task.settings.settings_hash, "registry_hash": task.settings.registry_hash,
                  "clip_id": task.clip_id, "metrics_json": json.dumps(metrics)}

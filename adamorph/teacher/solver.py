@@ -6,7 +6,7 @@ squared residual blocks, each weighted:
 
     tracking      w_p |x_b(t) - x*_b(t)|^2 + w_o |log(R_b(t) R*_b(t)^T)|^2   for mapped bodies b
     ground        w_g min(0, z_c(t))^2                         toe/heel points c, every frame
-    contact       w_z z_c(t)^2 + w_s |xy_c(t) - xy_c(t-1)|^2   while the human's foot is planted
+    contact       w_z z_c(t)^2 + w_s |xy_c(t) - xy_c(t-1)|^2   while the human's toe / heel is planted
     smoothness    w_v |s_t - s_{t-1}|^2 + w_a |s_{t+1} - 2 s_t + s_{t-1}|^2   s = (p, R, q)
     root speed    w_rv |(p_t - p_{t-1}) - (x*_t - x*_{t-1})|^2   x* = the pelvis target
     posture       w_r |q_t - q_default|^2
@@ -234,7 +234,7 @@ class TeacherSolver:
     def _frame_terms(self, targets: TeacherTargets, p, rot, q, build: int, work: dict[str, np.ndarray]) -> np.ndarray:
         """The per-frame terms into ``work`` (compiled kernel); returns the planted mask (T, 4)."""
         cfg, c = self.config, self.compiled
-        planted = np.repeat(targets.contacts, 2, axis=1)  # (T, 4): left toe, left heel, right toe, right heel
+        planted = targets.planted_points()  # (T, 4): left toe, left heel, right toe, right heel
         kernel.evaluate_frames(
             build, c.parent, c.fk_kind, c.body_pos, c.body_rot, c.joint_start, c.joint_end, c.joint_hinge,
             c.joint_axis, c.joint_anchor, c.joint_ref, c.root_body, c.column_ptr, c.columns, p, rot, q,
@@ -299,7 +299,7 @@ class TeacherSolver:
         cfg, c = self.config, self.compiled
         p, rot, q = (np.ascontiguousarray(a, dtype=float) for a in (p, rot, q))  # updated in place
         rows = np.arange(len(p), dtype=np.int64) if rows is None else np.asarray(rows, dtype=np.int64)
-        planted = np.repeat(targets.contacts, 2, axis=1)
+        planted = targets.planted_points()
         cost = np.empty(len(p))
         kernel.per_frame_steps(
             cfg.per_frame_steps if steps is None else steps, rows, c.parent, c.fk_kind, c.body_pos,

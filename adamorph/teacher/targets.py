@@ -41,7 +41,7 @@ from adamorph import geometry as geo
 from adamorph.motion.clip import HumanClip
 from adamorph.motion.skeleton import JOINT_INDEX, NUM_BODY_JOINTS, SMPL_BODY_JOINTS, SMPL_BODY_PARENTS
 from adamorph.robots.robot import Robot
-from adamorph.teacher.contacts import detect_foot_contacts
+from adamorph.teacher.contacts import detect_foot_contacts, detect_point_contacts
 
 SEGMENT_OF_JOINT = {
     **{j: "legs" for j in SMPL_BODY_JOINTS if any(k in j for k in ("hip", "knee", "ankle", "foot"))},
@@ -62,6 +62,15 @@ class TeacherTargets:
     human_positions: np.ndarray  # (T, 22, 3) scaled + grounded human joints (for metrics/plots)
     segment_scale: dict[str, float]
     fps: float
+    # (T, 4) bool [left toe, left heel, right toe, right heel]: the points the contact terms hold
+    # (``contacts.detect_point_contacts``); None: both points of every planted foot.
+    point_contacts: np.ndarray | None = None
+
+    def planted_points(self) -> np.ndarray:
+        """(T, 4) bool: the contact points held on the ground (height and sliding terms)."""
+        if self.point_contacts is not None:
+            return self.point_contacts
+        return np.repeat(self.contacts, 2, axis=1)
 
 
 def segment_scales(clip: HumanClip, robot: Robot) -> dict[str, float]:
@@ -183,4 +192,5 @@ def build_targets(clip: HumanClip, robot: Robot, tracked_points: np.ndarray | No
         human_positions=scaled,
         segment_scale=scales,
         fps=clip.fps,
+        point_contacts=detect_point_contacts(global_pos, clip.fps),
     )

@@ -1,5 +1,7 @@
 """The teacher on real robots and real clips."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -139,6 +141,7 @@ def test_compiled_normal_equations_equal_numpy_jacobians(name):
     robot = get_robot(name)
     targets = build_targets(clip, robot)
     targets.contacts[:] = False  # per-frame terms only (sliding is checked by the solve tests)
+    targets.point_contacts[:] = False
     solver = TeacherSolver(robot)
     p, rot, q = solver._initial_state(targets)
     rng = np.random.default_rng(1)
@@ -190,7 +193,8 @@ def test_fused_per_frame_steps_equal_step_by_step(name):
     steps = 3
     sub = type(targets)(positions=targets.positions[rows], rotations=targets.rotations[rows],
                         contacts=targets.contacts[rows], human_positions=targets.human_positions[rows],
-                        segment_scale=targets.segment_scale, fps=targets.fps)
+                        segment_scale=targets.segment_scale, fps=targets.fps,
+                        point_contacts=targets.point_contacts[rows])
     work = solver._workspace(len(rows))
     ref_p, ref_rot, ref_q = p.copy(), rot.copy(), q.copy()
     damping = np.full(len(rows), solver.config.initial_damping)
@@ -314,7 +318,7 @@ def test_real_walk_quality(walk, name):
     robot = get_robot(name)
     targets = build_targets(walk, robot)
     traj = TeacherSolver(robot).solve(targets)
-    metrics = evaluate(walk, robot, traj, targets.contacts, check_self_collision=False)
+    metrics = evaluate(walk, robot, traj, targets.planted_points(), check_self_collision=False)
     # The solver keeps the per-frame errors of the last accepted state's evaluation.
     np.testing.assert_allclose(traj.keypoint_error_m, keypoint_error(robot, traj, targets.positions), atol=1e-9)
     assert metrics["limit_violations"] == 0
@@ -375,8 +379,8 @@ def test_self_collision_term_cuts_collision_frames(walk):
     plain = TeacherSolver(robot).solve(targets)
     config = TeacherConfig(self_collision_weight=SELF_COLLISION_WEIGHT)
     avoided = TeacherSolver(robot, config).solve(targets)
-    before = evaluate(walk, robot, plain, targets.contacts)
-    after = evaluate(walk, robot, avoided, targets.contacts)
+    before = evaluate(walk, robot, plain, targets.planted_points())
+    after = evaluate(walk, robot, avoided, targets.planted_points())
     assert before["self_collision_frames"] > 50
     assert after["self_collision_frames"] < before["self_collision_frames"] / 3
     assert after["limit_violations"] == 0
@@ -422,7 +426,7 @@ def test_overhead_arms_stay_on_one_branch():
         targets = build_targets(clip, robot)
         traj = TeacherSolver(robot).solve(targets)
         speed = np.abs(np.diff(traj.dof_pos, axis=0)).max() * clip.fps
-        metrics = evaluate(clip, robot, traj, targets.contacts, check_self_collision=False)
+        metrics = evaluate(clip, robot, traj, targets.planted_points(), check_self_collision=False)
         assert speed < 4.0, (name, speed)
         assert metrics["activity_pcc"] > 0.88, (name, metrics["activity_pcc"])
         assert metrics["root_speed_pcc"] > 0.9, (name, metrics["root_speed_pcc"])
@@ -452,7 +456,7 @@ def test_forearm_points_aim_h1_forearms():
         assert at_limit.mean() < 0.2, (side, at_limit.mean())
     walk = load_motion(WALK_NORMAL)
     targets = build_targets(walk, robot)
-    metrics = evaluate(walk, robot, TeacherSolver(robot).solve(targets), targets.contacts, check_self_collision=False)
+    metrics = evaluate(walk, robot, TeacherSolver(robot).solve(targets), targets.planted_points(), check_self_collision=False)
     assert metrics["activity_pcc"] > 0.84, metrics["activity_pcc"]
 
 
@@ -499,7 +503,7 @@ def test_root_follows_the_human_root_speed_on_a_near_still_take():
         scores = {}
         for weight in (0.0, TeacherConfig().root_velocity_weight):
             traj = TeacherSolver(robot, TeacherConfig(root_velocity_weight=weight)).solve(targets)
-            scores[weight] = evaluate(clip, robot, traj, targets.contacts, check_self_collision=False)
+            scores[weight] = evaluate(clip, robot, traj, targets.planted_points(), check_self_collision=False)
         with_term, without = scores[TeacherConfig().root_velocity_weight], scores[0.0]
         assert with_term["root_speed_pcc"] > max(floor, without["root_speed_pcc"] + gain), (name, with_term, without)
         assert with_term["keypoint_error_mm"] < without["keypoint_error_mm"] + 1.0, name
@@ -554,9 +558,11 @@ def test_solve_goes_on_while_a_foot_is_in_the_ground():
     robot = get_robot("unitree_h1")
     targets = build_targets(load_motion(WALK), robot)
     depth = {}
+    targets = dataclasses.replace(targets, point_contacts=None)
     for guard in (False, True):
-        # Without the orientation re-centring, whose solve of this clip stops with 1.7 mm
-        # left either way: the rule is tested where it acts.
+        # Without the orientation re-centring and the per-point contacts, each of whose
+        # solves of this clip stops with under 4 mm left either way: the rule is tested where
+        # it acts.
         config = TeacherConfig(max_penetration=0.004 if guard else np.inf, recentre_orientations=False)
         depth[guard] = -foot_points_world(robot, TeacherSolver(robot, config).solve(targets))[..., 2].min()
     assert depth[False] > 0.010, depth  # the stop this test is about
@@ -600,7 +606,7 @@ def test_planted_feet_stand_level(walk, monkeypatch):
             monkeypatch.setattr(solver_module, "level_planted_feet", lambda *args: None)
         targets = targets_module.build_targets(walk, robot)
         traj = TeacherSolver(robot).solve(targets)
-        rolls[level] = evaluate(walk, robot, traj, targets.contacts, check_self_collision=False)["planted_roll_deg"]
+        rolls[level] = evaluate(walk, robot, traj, targets.planted_points(), check_self_collision=False)["planted_roll_deg"]
     assert rolls[False] > 3.0, rolls
     assert rolls[True] < 2.0, rolls
 
@@ -658,7 +664,7 @@ def test_recentring_raises_activity_pcc_on_the_wave(name):
     result = {}
     for recentre in (False, True):
         traj = TeacherSolver(robot, TeacherConfig(recentre_orientations=recentre)).solve(targets)
-        result[recentre] = evaluate(clip, robot, traj, targets.contacts, check_self_collision=False)
+        result[recentre] = evaluate(clip, robot, traj, targets.planted_points(), check_self_collision=False)
     assert result[True]["activity_pcc"] > result[False]["activity_pcc"] + 0.15, result
     assert result[True]["activity_pcc"] > 0.62, result
     assert result[True]["keypoint_error_mm"] < result[False]["keypoint_error_mm"] + 3.0, result
@@ -679,5 +685,67 @@ def test_recentred_feet_stay_level_while_planted(monkeypatch):
         if not relevel:
             monkeypatch.setattr(solver_module, "level_planted_feet", lambda *args, **kwargs: None)
         traj = TeacherSolver(robot).solve(targets)
-        roll[relevel] = evaluate(clip, robot, traj, targets.contacts, check_self_collision=False)["planted_roll_deg"]
+        roll[relevel] = evaluate(clip, robot, traj, targets.planted_points(), check_self_collision=False)["planted_roll_deg"]
     assert roll[True] < 3.0 and roll[False] > roll[True] + 4.0, roll
+
+
+def test_point_contacts_roll_from_heel_to_toe(walk):
+    """Per-point contacts of a real walk: within every stance the heel leaves the ground before
+    the toe (push-off), a point is planted only while its foot is, and every planted foot frame
+    holds at least one point."""
+    from adamorph.teacher.contacts import detect_foot_contacts, detect_point_contacts
+
+    _, positions = walk.global_joints()
+    points, feet = detect_point_contacts(positions, walk.fps), detect_foot_contacts(positions, walk.fps)
+    np.testing.assert_array_equal(points.reshape(-1, 2, 2).any(axis=2), feet)
+    heel_first = []
+    for side in range(2):
+        toe, heel = points[:, 2 * side], points[:, 2 * side + 1]
+        edges = np.diff(np.r_[0, feet[:, side].astype(int), 0])
+        for start, end in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+            if end < len(feet) and heel[start:end].any():  # a stance that ends inside the clip
+                heel_first.append(np.flatnonzero(heel[start:end]).max() < np.flatnonzero(toe[start:end]).max())
+    assert len(heel_first) >= 15 and all(heel_first), heel_first
+
+
+def test_heel_rises_while_only_the_toe_is_planted(walk):
+    """With both points of a planted foot held down, the sole stayed flat until the toe left and
+    the leg then snapped through. Per-point contacts free the heel at push-off. G1 on the shipped
+    walk, median heel height over the toe-only frames: 16 mm held per foot, 46 mm per point
+    (measured); jerk p95 405 -> 301 rad/s^3."""
+    from adamorph.metrics import foot_points_world
+
+    robot = get_robot("unitree_g1")
+    targets = build_targets(walk, robot)
+    toe_only = targets.point_contacts[:, [0, 2]] & ~targets.point_contacts[:, [1, 3]]
+    assert toe_only.sum() > 40  # the walk's push-offs
+    heel, jerk = {}, {}
+    for per_point in (False, True):
+        solve_targets = targets if per_point else dataclasses.replace(targets, point_contacts=None)
+        traj = TeacherSolver(robot).solve(solve_targets)
+        heel[per_point] = np.median(foot_points_world(robot, traj)[..., 2][:, [1, 3]][toe_only])
+        jerk[per_point] = evaluate(walk, robot, traj, targets.planted_points(), check_self_collision=False)["jerk_p95_radps3"]
+    assert heel[False] < 0.025 and heel[True] > 0.035, heel
+    assert jerk[True] < 0.85 * jerk[False], jerk
+
+
+def test_skating_metric_counts_only_planted_points(walk):
+    """``evaluate`` with per-point contacts (T, 4) measures the horizontal speed of the points
+    planted in both frames only; per-foot contacts (T, 2) stand for both points of each foot.
+    Planted height and roll stay per foot."""
+    from adamorph.metrics import foot_points_world
+
+    robot = get_robot("unitree_g1")
+    targets = build_targets(walk, robot)
+    traj = TeacherSolver(robot).solve(targets)
+    points = targets.point_contacts
+    by_point = evaluate(walk, robot, traj, points, check_self_collision=False)
+    by_foot = evaluate(walk, robot, traj, targets.contacts, check_self_collision=False)
+    feet = foot_points_world(robot, traj)
+    slide = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1) * walk.fps
+    assert by_point["foot_skate_mps"] == pytest.approx(slide[points[1:] & points[:-1]].mean(), rel=1e-12)
+    held = np.repeat(targets.contacts, 2, axis=1)
+    assert by_foot["foot_skate_mps"] == pytest.approx(slide[held[1:] & held[:-1]].mean(), rel=1e-12)
+    assert by_point["foot_skate_mps"] < by_foot["foot_skate_mps"]  # rising heels are not sliding
+    for key in ("planted_height_mm", "planted_roll_deg"):
+        assert by_point[key] == by_foot[key]
