@@ -60,7 +60,10 @@ RESEED_JUMP_RADPS = 12.0  # a joint step faster than this ...
 RESEED_SPIKE = 2.0  # ... and this many times its steps before and after is a jump, not a fast motion
 RESEED_SLACK = 0.05  # how much higher a frame's own cost may get to stay on its neighbour's branch (0.2 let ground penetration in: 13.8 mm on Atlas's walk)
 RESEED_SWEEPS = 2  # forward + backward pass pairs
-RESEED_SPAN = 30  # frames one front walks at most
+# Frames one front walks at most. 30 until the feet kept the human's heading: TALOS's bye then
+# kept a 27 rad/s forearm twist jump (activity PCC 0.12; 60 frames: 6.5 rad/s, 0.78), and on the
+# 432 held-out solves 60 changed only that kind of clip (GR2's other takes: median 0.956 -> 0.971).
+RESEED_SPAN = 60
 RESEED_STEPS = 2  # LM steps per re-solved frame
 SELF_COLLISION_WEIGHT = 100.0  # `adamorph ik --avoid-self-collision` (measured: 126 -> 10 frames on G1's walk)
 
@@ -378,6 +381,14 @@ class TeacherSolver:
                                        c.joint_hinge, c.joint_axis, c.joint_anchor, c.joint_ref, c.root_body,
                                        p, rot, q, self.robot.map_body_ids, targets.rotations, summed)
         offset = geo.nearest_rotation(summed)  # (M, 3, 3): the chordal mean of the summed offsets
+        # Feet keep the human's heading (``targets.head_feet_along_human_feet``): only the
+        # swing of their offset (the tilt of the sole normal) is removed, not its twist about
+        # the normal. The positions turn a robot foot with its knee plane, and no robot here
+        # has the human's tibial torsion, so the start's feet point inward of the human's and
+        # the full offset put that toe-in back (measured below).
+        for side, foot in enumerate(self.robot.foot_body_ids):
+            for m in np.flatnonzero(self.robot.map_body_ids == foot):
+                offset[m] = geo.swing(offset[m], self.robot.sole_frames[side][:, 2])
         rotations = np.ascontiguousarray(targets.rotations @ offset)
         # The foot targets are levelled again while planted (flat soles, see
         # ``level_planted_feet``): re-centring brought back the start's mean roll (Apollo's

@@ -22,6 +22,13 @@ jump to the mirrored arm (shoulder yaw +-170 deg, elbow bent the other way) once
 90 deg. The elbow target is the parent's rotation times the swing of the elbow's local rotation;
 the twist still reaches the robot through the wrist target, which keeps the full rotation.
 
+Feet: each foot's orientation target is turned about the sole normal so that the robot sole's
+heel -> toe axis points, on average while planted, where the human's foot bone (ankle -> foot
+joint) points (``head_feet_along_human_feet``). The robot files' rest offsets relate the human T-pose's ankle
+frames to the robot's feet at its zero pose, which point straight ahead, but a rest skeleton's
+feet need not (Bandai: the left foot bone turns 22 deg out, the right 18), so every robot foot
+pointed that much inward of the human's (14-22 deg on the shipped walk, all 12 robots).
+
 Shoulder width: a robot file may give ``scale.shoulder_half_width_m`` (midline to shoulder
 joint). Segment scales keep the human's proportions, so on a robot with much broader shoulders
 (Atlas: 0.34 m against a scaled human's 0.16 m) the arm targets sat 17 cm inside its shoulders,
@@ -50,6 +57,10 @@ SEGMENT_OF_JOINT = {
 # Joints whose bone (parent -> joint) gets the robot's own length between the tracked points.
 LENGTH_MATCHED_BONES = ("left_knee", "right_knee", "left_ankle", "right_ankle")
 TWIST_FREE_JOINTS = ("left_elbow", "right_elbow")  # orientation target without the twist about the bone
+FOOT_BONES = (("left_ankle", "left_foot"), ("right_ankle", "right_foot"))  # [left, right] ankle -> toe
+# Foot bones pointing down (the swing of Bandai walks reaches 80 deg below the horizontal) have
+# no reliable heading: the heading turn fades out between these horizontal / length fractions.
+FOOT_HEADING_FRACTIONS = (0.25, 0.5)
 FLAT_FOOT_SIGMA_S = 2.0 / 30.0  # low-pass of the contact mask that blends planted feet to a level roll
 NEUTRAL_STATURE_M = 1.721  # embedded SMPL-X neutral body at beta = 0 (skeleton.load_embedded_body_model)
 
@@ -149,6 +160,33 @@ def widen_shoulders(clip: HumanClip, scaled: np.ndarray, global_rot: np.ndarray,
         scaled[:, list(ARM_JOINTS[side])] += shift[:, None]
 
 
+def head_feet_along_human_feet(rotations: np.ndarray, robot: Robot, joint_positions: np.ndarray,
+                               contacts: np.ndarray) -> None:
+    """Turn the orientation targets of the robot's foot bodies (in place) about the sole normal,
+    by one angle per foot and clip, so that while the human foot is planted (``contacts``
+    (T, 2)) the sole's heel -> toe axis has on average the heading of the human's foot bone
+    (``joint_positions`` (T, 22, 3), z up; circular mean).
+
+    One angle, not a turn per frame: the bone's heading relative to the ankle frame changes with
+    the ankle's pitch and roll, and following it frame by frame put that change into the foot
+    targets (24 held-out walks/runs x 12 robots: activity PCC median 0.861 -> 0.839, jerk p95
+    +10 %). Frames whose bone points down steeply (``FOOT_HEADING_FRACTIONS``) weigh less; a foot
+    never planted uses every frame."""
+    low, high = FOOT_HEADING_FRACTIONS
+    for side, (ankle, foot) in enumerate(FOOT_BONES):
+        bone = joint_positions[:, JOINT_INDEX[foot]] - joint_positions[:, JOINT_INDEX[ankle]]
+        fraction = np.hypot(bone[:, 0], bone[:, 1]) / np.maximum(np.linalg.norm(bone, axis=1), 1e-12)
+        weight = np.clip((fraction - low) / (high - low), 0.0, 1.0) * (contacts[:, side] if contacts[:, side].any() else 1.0)
+        if not weight.sum() > 0:
+            continue
+        forward_b, _, normal_b = robot.sole_frames[side].T
+        for m in np.flatnonzero(robot.map_body_ids == robot.foot_body_ids[side]):
+            forward = rotations[:, m] @ forward_b
+            turn = np.arctan2(bone[:, 1], bone[:, 0]) - np.arctan2(forward[:, 1], forward[:, 0])
+            mean_turn = np.angle(np.sum(weight * np.exp(1j * turn)))
+            rotations[:, m] = rotations[:, m] @ geo.axis_angle_to_matrix(normal_b * mean_turn)
+
+
 def level_planted_feet(rotations: np.ndarray, robot: Robot, contacts: np.ndarray, fps: float) -> None:
     """Turn the orientation targets of the robot's foot bodies (in place) about the sole's
     heel-toe axis so that the sole's left axis is horizontal while the human foot is planted.
@@ -184,6 +222,7 @@ def build_targets(clip: HumanClip, robot: Robot, tracked_points: np.ndarray | No
     smpl_ids = [JOINT_INDEX[j] for j in robot.mapped_smpl_joints]
     offsets = geo.quat_wxyz_to_matrix(robot.rest_offsets_wxyz)  # (M, 3, 3)
     rotations = orientation_targets(clip, global_rot)[:, smpl_ids] @ offsets
+    head_feet_along_human_feet(rotations, robot, global_pos, contacts)
     level_planted_feet(rotations, robot, contacts, clip.fps)
     return TeacherTargets(
         positions=scaled[:, smpl_ids],

@@ -594,7 +594,8 @@ def test_planted_feet_stand_level(walk, monkeypatch):
     """The human ankle frame rolls (Bandai's right ankle ~7 deg when standing) and the toe/heel
     points, on the sole's centre line, do not hold the roll: robots stood on one edge of the sole
     (median |roll| while planted 3.9-6.6 deg on this walk, measured). The foot targets are now
-    levelled about the heel-toe axis while planted."""
+    levelled about the heel-toe axis while planted. With the feet re-centred by the swing of
+    their offset only, G1 here (measured): 2.1 deg without the levelling, 0.6 with it."""
     from adamorph.teacher import solver as solver_module
     from adamorph.teacher import targets as targets_module
 
@@ -607,8 +608,8 @@ def test_planted_feet_stand_level(walk, monkeypatch):
         targets = targets_module.build_targets(walk, robot)
         traj = TeacherSolver(robot).solve(targets)
         rolls[level] = evaluate(walk, robot, traj, targets.planted_points(), check_self_collision=False)["planted_roll_deg"]
-    assert rolls[False] > 3.0, rolls
-    assert rolls[True] < 2.0, rolls
+    assert rolls[False] > 1.5, rolls
+    assert rolls[True] < 1.0, rolls
 
 
 @pytest.mark.parametrize("name", ["berkeley_humanoid", "fourier_gr1t2"])
@@ -674,7 +675,9 @@ def test_recentred_feet_stay_level_while_planted(monkeypatch):
     """Re-centring turns the foot targets by the start's mean offset, roll included, which undid
     the levelling of planted soles; the recentred targets are levelled again. Apollo on the
     wave (measured): planted roll 1.5 deg, 9.6 without the second levelling, 3.9 without
-    re-centring."""
+    re-centring. Since the feet are re-centred by the swing of their offset only (their
+    heading stays the human's), the offset rolls them less: 0.52 deg, 1.53 without the second
+    levelling (measured)."""
     import adamorph.teacher.solver as solver_module
 
     clip = load_motion(WAVE)
@@ -686,7 +689,7 @@ def test_recentred_feet_stay_level_while_planted(monkeypatch):
             monkeypatch.setattr(solver_module, "level_planted_feet", lambda *args, **kwargs: None)
         traj = TeacherSolver(robot).solve(targets)
         roll[relevel] = evaluate(clip, robot, traj, targets.planted_points(), check_self_collision=False)["planted_roll_deg"]
-    assert roll[True] < 3.0 and roll[False] > roll[True] + 4.0, roll
+    assert roll[True] < 1.0 and roll[False] > 2.0 * roll[True], roll
 
 
 def test_point_contacts_roll_from_heel_to_toe(walk):
@@ -749,3 +752,68 @@ def test_skating_metric_counts_only_planted_points(walk):
     assert by_point["foot_skate_mps"] < by_foot["foot_skate_mps"]  # rising heels are not sliding
     for key in ("planted_height_mm", "planted_roll_deg"):
         assert by_point[key] == by_foot[key]
+
+
+def _toe_in_deg(robot, traj, clip, contacts) -> np.ndarray:
+    """Per planted foot frame: how far (deg) the robot sole's heel -> toe axis points inward of
+    the human's foot bone (ankle -> foot joint), in the horizontal plane."""
+    from adamorph.motion.skeleton import JOINT_INDEX
+
+    _, rot = robot.fk(traj.root_pos, traj.root_quat_wxyz, traj.dof_pos, all_bodies=True)
+    _, human = clip.global_joints()
+    out = []
+    for side, name in enumerate(("left", "right")):
+        sole = rot[:, robot.foot_body_ids[side]] @ robot.sole_frames[side][:, 0]
+        bone = human[:, JOINT_INDEX[f"{name}_foot"]] - human[:, JOINT_INDEX[f"{name}_ankle"]]
+        turn = np.angle(np.exp(1j * (np.arctan2(sole[:, 1], sole[:, 0]) - np.arctan2(bone[:, 1], bone[:, 0]))))
+        out.append(np.degrees(turn if side else -turn)[contacts[:, side]])  # inward: left foot turns right
+    return np.concatenate(out)
+
+
+def test_foot_heading_targets_follow_the_human_foot_bones(walk):
+    """head_feet_along_human_feet turns each foot target by one angle about its sole normal, so
+    that over the planted frames the sole axis has on average the human foot bone's heading:
+    targets turned off by a constant 0.4 rad come back; tilts never change."""
+    from adamorph.motion.skeleton import JOINT_INDEX
+    from adamorph.teacher.targets import head_feet_along_human_feet
+
+    robot = get_robot("booster_t1")
+    targets = build_targets(walk, robot)
+    _, human = walk.global_joints()
+    turned = targets.rotations.copy()
+    for side in range(2):
+        m = int(np.flatnonzero(robot.map_body_ids == robot.foot_body_ids[side])[0])
+        turned[:, m] = turned[:, m] @ geo.axis_angle_to_matrix(robot.sole_frames[side][:, 2] * 0.4)
+        def mean_turn(rotations):
+            sole = rotations[:, m] @ robot.sole_frames[side][:, 0]
+            name = ("left", "right")[side]
+            bone = human[:, JOINT_INDEX[f"{name}_foot"]] - human[:, JOINT_INDEX[f"{name}_ankle"]]
+            turn = np.arctan2(bone[:, 1], bone[:, 0]) - np.arctan2(sole[:, 1], sole[:, 0])
+            return np.angle(np.exp(1j * turn[targets.contacts[:, side]]).mean())
+        assert abs(mean_turn(targets.rotations)) < 0.05 and abs(mean_turn(turned)) > 0.3
+        rotations = turned.copy()
+        head_feet_along_human_feet(rotations, robot, human, targets.contacts)
+        assert abs(mean_turn(rotations)) < 0.03  # one twist about a tilted sole normal turns the heading a little less
+        change = np.swapaxes(turned[:, m], -1, -2) @ rotations[:, m]  # one turn about the sole normal
+        np.testing.assert_allclose(change, np.broadcast_to(change[0], change.shape), atol=1e-9)
+        np.testing.assert_allclose(change[0] @ robot.sole_frames[side][:, 2], robot.sole_frames[side][:, 2], atol=1e-12)
+        feet = np.isin(robot.map_body_ids, robot.foot_body_ids)
+        np.testing.assert_array_equal(rotations[:, ~feet], turned[:, ~feet])
+
+
+@pytest.mark.parametrize("name", ["unitree_g1", "booster_t1", "robotis_op3"])
+def test_planted_feet_point_where_the_human_feet_point(walk, name, monkeypatch):
+    """Bandai's rest skeleton has its feet turned 18-22 deg out, and the robot files' rest offsets
+    assume feet straight ahead: every robot toed in by 14-22 deg against the human's feet on
+    this walk (measured). Median toe-in now (measured): G1 4.3, T1 5.3, OP3 1.6 deg; without
+    the heading targets (``head_feet_along_human_feet``) 16-21."""
+    import adamorph.teacher.targets as targets_module
+
+    robot = get_robot(name)
+    toe_in = {}
+    for heading in (True, False):
+        if not heading:
+            monkeypatch.setattr(targets_module, "head_feet_along_human_feet", lambda *args: None)  # noqa: E731
+        targets = build_targets(walk, robot)
+        toe_in[heading] = np.median(_toe_in_deg(robot, TeacherSolver(robot).solve(targets), walk, targets.contacts))
+    assert toe_in[True] < 7.0 and toe_in[False] > 12.0, toe_in
