@@ -676,7 +676,7 @@ def test_recentred_feet_stay_level_while_planted(monkeypatch):
     the levelling of planted soles; the recentred targets are levelled again. Apollo on the
     wave (measured): planted roll 1.5 deg, 9.6 without the second levelling, 3.9 without
     re-centring. Since the feet are re-centred by the swing of their offset only (their
-    heading stays the human's), the offset rolls them less: 0.52 deg, 1.53 without the second
+    heading stays the human's), the offset rolls them less: 0.52 deg, 1.67 without the second
     levelling (measured)."""
     import adamorph.teacher.solver as solver_module
 
