@@ -1,16 +1,15 @@
 """Human foot contacts from foot height and speed (the signal the teacher keeps feet planted on).
 
-Two resolutions: per foot (``detect_foot_contacts``: the flat-sole blend, planted height and
-roll in the metrics) and per contact
-point (``detect_point_contacts``: toe from the SMPL foot joint, heel from the ankle), which the
-solver's contact terms use, so a heel that leaves the ground at push-off while the toe is still
-down is free to rise (and the toe at heel strike free to come down). Holding both points of a
-planted foot kept the sole flat until the toe left and then snapped the leg through: measured on
-432 held-out clip x robot solves (24 walks/runs + 12 other takes x 12 robots), per-point
-contacts lowered the median jerk p95 414 -> 324 rad/s^3, the planted points' skating 13.1 ->
-6.7 mm/s and keypoint error 15.33 -> 15.19 mm, and solves with a point deeper than 4 mm fell
-13 -> 7; activity PCC median 0.901 -> 0.905 (walk/run medians: Atlas -0.021, T1 -0.016, GR3
--0.015, GR1T2 +0.010, H1 +0.009, Berkeley +0.008).
+Two resolutions: per foot (the flat-sole blend, planted height and roll in the metrics) and per
+contact point (toe from the SMPL foot joint, heel from the ankle), which the solver's contact
+terms use, so a heel that leaves the ground at push-off while the toe is still down is free to
+rise (and the toe at heel strike free to come down). Holding both points of a planted foot kept
+the sole flat until the toe left and then snapped the leg through: measured on 432 held-out
+clip x robot solves (24 walks/runs + 12 other takes x 12 robots), per-point contacts lowered the
+median jerk p95 414 -> 324 rad/s^3, the planted points' skating 13.1 -> 6.7 mm/s and keypoint
+error 15.33 -> 15.19 mm, and solves with a point deeper than 4 mm fell 13 -> 7; activity PCC
+median 0.901 -> 0.905 (walk/run medians: Atlas -0.021, T1 -0.016, GR3 -0.015, GR1T2 +0.010, H1
++0.009, Berkeley +0.008).
 """
 
 from __future__ import annotations
@@ -56,26 +55,23 @@ def _clean(planted: np.ndarray) -> np.ndarray:
     return planted
 
 
-def detect_foot_contacts(joint_positions: np.ndarray, fps: float) -> np.ndarray:
-    """(T, 2) bool, [left, right]: a foot is planted when its ankle or toe is low and slow.
+def detect_contacts(joint_positions: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per foot (T, 2) [left, right] and per point (T, 4) [left toe, left heel, right toe, right
+    heel] (the robot files' contact-point order).
 
-    Heights are relative to the clip's own floor (lowest ankle / toe), so a capture whose floor
-    is not at z = 0 still works. One-frame gaps are filled and one-frame blips dropped.
+    A foot is planted when its ankle or toe is low and slow. Heights are relative to the clip's
+    own floor (lowest ankle / toe), so a capture whose floor is not at z = 0 still works.
+    One-frame gaps are filled and one-frame blips dropped. The toe point is planted when the
+    human's toe (SMPL foot joint) is low and slow, the heel point when the ankle is, each
+    cleaned the same way; a point counts only while its foot does, and a planted foot whose
+    points both blinked out holds both.
     """
     raw = _raw_point_contacts(joint_positions, fps)
-    return np.stack([_clean(raw[:, side].any(axis=1)) for side in range(2)], axis=1)
-
-
-def detect_point_contacts(joint_positions: np.ndarray, fps: float) -> np.ndarray:
-    """(T, 4) bool, [left toe, left heel, right toe, right heel] (the robot files' contact-point
-    order): the toe point is planted when the human's toe (SMPL foot joint) is low and slow, the
-    heel point when the ankle is, each cleaned like ``detect_foot_contacts``; a point counts only
-    while its foot does, and a planted foot whose points both blinked out holds both."""
-    raw = _raw_point_contacts(joint_positions, fps)
-    feet = detect_foot_contacts(joint_positions, fps)
-    out = np.zeros((len(joint_positions), 4), dtype=bool)
+    feet = np.stack([_clean(raw[:, side].any(axis=1)) for side in range(2)], axis=1)
+    points = np.zeros((len(joint_positions), 4), dtype=bool)
     for side in range(2):
         ankle, toe = _clean(raw[:, side, 0]) & feet[:, side], _clean(raw[:, side, 1]) & feet[:, side]
         neither = feet[:, side] & ~(ankle | toe)  # the foot is down on alternating points: hold both
-        out[:, 2 * side], out[:, 2 * side + 1] = toe | neither, ankle | neither
-    return out
+        points[:, 2 * side], points[:, 2 * side + 1] = toe | neither, ankle | neither
+    return feet, points
+

@@ -385,7 +385,8 @@ class TeacherSolver:
         # swing of their offset (the tilt of the sole normal) is removed, not its twist about
         # the normal. The positions turn a robot foot with its knee plane, and no robot here
         # has the human's tibial torsion, so the start's feet point inward of the human's and
-        # the full offset put that toe-in back (measured below).
+        # the full offset put that toe-in back (median over 432 held-out solves: 7.4 deg with
+        # the full offset, 5.6 with its swing only; docs/teacher.md).
         for side, foot in enumerate(self.robot.foot_body_ids):
             for m in np.flatnonzero(self.robot.map_body_ids == foot):
                 offset[m] = geo.swing(offset[m], self.robot.sole_frames[side][:, 2])

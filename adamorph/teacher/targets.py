@@ -24,10 +24,11 @@ the twist still reaches the robot through the wrist target, which keeps the full
 
 Feet: each foot's orientation target is turned about the sole normal so that the robot sole's
 heel -> toe axis points, on average while planted, where the human's foot bone (ankle -> foot
-joint) points (``head_feet_along_human_feet``). The robot files' rest offsets relate the human T-pose's ankle
-frames to the robot's feet at its zero pose, which point straight ahead, but a rest skeleton's
-feet need not (Bandai: the left foot bone turns 22 deg out, the right 18), so every robot foot
-pointed that much inward of the human's (14-22 deg on the shipped walk, all 12 robots).
+joint) points (``head_feet_along_human_feet``). The robot files' rest offsets relate the human
+T-pose's ankle frames to the robot's feet at its zero pose, which point straight ahead, but a
+rest skeleton's feet need not (Bandai: the left foot bone turns 22 deg out, the right 18), so
+every robot foot pointed that much inward of the human's (14-22 deg on the shipped walk, all 12
+robots).
 
 Shoulder width: a robot file may give ``scale.shoulder_half_width_m`` (midline to shoulder
 joint). Segment scales keep the human's proportions, so on a robot with much broader shoulders
@@ -48,7 +49,7 @@ from adamorph import geometry as geo
 from adamorph.motion.clip import HumanClip
 from adamorph.motion.skeleton import JOINT_INDEX, NUM_BODY_JOINTS, SMPL_BODY_JOINTS, SMPL_BODY_PARENTS
 from adamorph.robots.robot import Robot
-from adamorph.teacher.contacts import detect_foot_contacts, detect_point_contacts
+from adamorph.teacher.contacts import detect_contacts
 
 SEGMENT_OF_JOINT = {
     **{j: "legs" for j in SMPL_BODY_JOINTS if any(k in j for k in ("hip", "knee", "ankle", "foot"))},
@@ -74,7 +75,7 @@ class TeacherTargets:
     segment_scale: dict[str, float]
     fps: float
     # (T, 4) bool [left toe, left heel, right toe, right heel]: the points the contact terms hold
-    # (``contacts.detect_point_contacts``); None: both points of every planted foot.
+    # (``contacts.detect_contacts``); None: both points of every planted foot.
     point_contacts: np.ndarray | None = None
 
     def planted_points(self) -> np.ndarray:
@@ -214,7 +215,7 @@ def build_targets(clip: HumanClip, robot: Robot, tracked_points: np.ndarray | No
     scaled = scale_down_the_tree(global_pos, scales, bone_scales(clip, robot, tracked_points))
     if robot.spec.shoulder_half_width_m is not None:
         widen_shoulders(clip, scaled, global_rot, scales, robot.spec.shoulder_half_width_m)
-    contacts = detect_foot_contacts(global_pos, clip.fps)
+    contacts, point_contacts = detect_contacts(global_pos, clip.fps)
     # Ground: put the scaled ankles, where planted, at the robot's ankle height above z = 0.
     ankles = scaled[:, [JOINT_INDEX["left_ankle"], JOINT_INDEX["right_ankle"]], 2]
     planted = ankles[contacts] if contacts.any() else ankles.ravel()
@@ -231,5 +232,5 @@ def build_targets(clip: HumanClip, robot: Robot, tracked_points: np.ndarray | No
         human_positions=scaled,
         segment_scale=scales,
         fps=clip.fps,
-        point_contacts=detect_point_contacts(global_pos, clip.fps),
+        point_contacts=point_contacts,
     )

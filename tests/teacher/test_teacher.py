@@ -696,10 +696,10 @@ def test_point_contacts_roll_from_heel_to_toe(walk):
     """Per-point contacts of a real walk: within every stance the heel leaves the ground before
     the toe (push-off), a point is planted only while its foot is, and every planted foot frame
     holds at least one point."""
-    from adamorph.teacher.contacts import detect_foot_contacts, detect_point_contacts
+    from adamorph.teacher.contacts import detect_contacts
 
     _, positions = walk.global_joints()
-    points, feet = detect_point_contacts(positions, walk.fps), detect_foot_contacts(positions, walk.fps)
+    feet, points = detect_contacts(positions, walk.fps)
     np.testing.assert_array_equal(points.reshape(-1, 2, 2).any(axis=2), feet)
     heel_first = []
     for side in range(2):
