@@ -83,7 +83,11 @@ class TeacherConfig:
     contact_height_weight: float = 5.0
     contact_slide_weight: float = 200.0  # 1 mm/frame of planted-foot slip costs like 1.4 cm of tracking error
     velocity_weight: float = 1e-3
-    acceleration_weight: float = 0.1  # joint positions (rad / frame^2); lower tracks the rhythm better, higher is smoother
+    # Joint positions (rad / frame^2); lower tracks the rhythm better, higher is smoother. 0.05
+    # since the per-point contacts and foot headings cut jerk by a quarter: on 432 held-out
+    # solves, 0.1 -> 0.05 took the walk/run activity PCC median 0.862 -> 0.872 (11 of 12 robots
+    # up), keypoint error 15.81 -> 15.34 mm, jerk p95 320 -> 410 (414 before those changes).
+    acceleration_weight: float = 0.05
     root_acceleration_weight: float = 50.0  # root position (m / frame^2); keeps contact switches smooth
     root_rotation_acceleration_weight: float = 5.0
     root_velocity_weight: float = 60.0  # root position steps vs the root target's steps (m / frame): the root keeps the human's speed profile
