@@ -49,7 +49,7 @@ from adamorph import geometry as geo
 from adamorph.motion.clip import HumanClip
 from adamorph.motion.skeleton import JOINT_INDEX, NUM_BODY_JOINTS, SMPL_BODY_JOINTS, SMPL_BODY_PARENTS
 from adamorph.robots.robot import Robot
-from adamorph.teacher.contacts import detect_contacts
+from adamorph.teacher.contacts import FOOT_CHAINS, detect_contacts
 
 SEGMENT_OF_JOINT = {
     **{j: "legs" for j in SMPL_BODY_JOINTS if any(k in j for k in ("hip", "knee", "ankle", "foot"))},
@@ -58,7 +58,6 @@ SEGMENT_OF_JOINT = {
 # Joints whose bone (parent -> joint) gets the robot's own length between the tracked points.
 LENGTH_MATCHED_BONES = ("left_knee", "right_knee", "left_ankle", "right_ankle")
 TWIST_FREE_JOINTS = ("left_elbow", "right_elbow")  # orientation target without the twist about the bone
-FOOT_BONES = (("left_ankle", "left_foot"), ("right_ankle", "right_foot"))  # [left, right] ankle -> toe
 # Foot bones pointing down (the swing of Bandai walks reaches 80 deg below the horizontal) have
 # no reliable heading: the heading turn fades out between these horizontal / length fractions.
 FOOT_HEADING_FRACTIONS = (0.25, 0.5)
@@ -174,7 +173,7 @@ def head_feet_along_human_feet(rotations: np.ndarray, robot: Robot, joint_positi
     +10 %). Frames whose bone points down steeply (``FOOT_HEADING_FRACTIONS``) weigh less; a foot
     never planted uses every frame."""
     low, high = FOOT_HEADING_FRACTIONS
-    for side, (ankle, foot) in enumerate(FOOT_BONES):
+    for side, (ankle, foot) in enumerate(FOOT_CHAINS.values()):  # [left, right] (ankle, toe)
         bone = joint_positions[:, JOINT_INDEX[foot]] - joint_positions[:, JOINT_INDEX[ankle]]
         fraction = np.hypot(bone[:, 0], bone[:, 1]) / np.maximum(np.linalg.norm(bone, axis=1), 1e-12)
         weight = np.clip((fraction - low) / (high - low), 0.0, 1.0) * (contacts[:, side] if contacts[:, side].any() else 1.0)
