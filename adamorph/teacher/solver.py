@@ -82,12 +82,17 @@ class TeacherConfig:
     ground_model_margin: float = 0.005  # metres above the ground where the model already holds points
     contact_height_weight: float = 5.0
     contact_slide_weight: float = 200.0  # 1 mm/frame of planted-foot slip costs like 1.4 cm of tracking error
-    velocity_weight: float = 1e-3
-    # Joint positions (rad / frame^2); lower tracks the rhythm better, higher is smoother. 0.05
-    # since the per-point contacts and foot headings cut jerk by a quarter: on 432 held-out
-    # solves, 0.1 -> 0.05 took the walk/run activity PCC median 0.862 -> 0.872 (11 of 12 robots
-    # up), keypoint error 15.81 -> 15.34 mm, jerk p95 320 -> 410 (414 before those changes).
-    acceleration_weight: float = 0.05
+    # Joint steps (rad / frame): damps motion the targets do not ask for (waist, wrist and hip
+    # yaw/roll drift that follows no human joint). With the acceleration weight 0.05 -> 0.04, on
+    # 432 held-out solves 1e-3 -> 0.01 took the walk/run activity PCC median 0.879 -> 0.893
+    # (lowest robot 0.789 -> 0.802), keypoint error 15.48 -> 15.69 mm, jerk p95 551 -> 564;
+    # the shipped run: Atlas 0.695 -> 0.890, T1 0.824 -> 0.881 (docs/teacher.md).
+    velocity_weight: float = 0.01
+    # Joint positions (rad / frame^2); lower tracks the rhythm better, higher is smoother. On 432
+    # held-out solves 0.1 -> 0.05 took the walk/run activity PCC median 0.862 -> 0.872 (11 of 12
+    # robots up) after the per-point contacts and foot headings had cut jerk by a quarter; 0.04
+    # with the velocity weight above.
+    acceleration_weight: float = 0.04
     root_acceleration_weight: float = 50.0  # root position (m / frame^2); keeps contact switches smooth
     root_rotation_acceleration_weight: float = 5.0
     root_velocity_weight: float = 60.0  # root position steps vs the root target's steps (m / frame): the root keeps the human's speed profile

@@ -432,6 +432,27 @@ def test_overhead_arms_stay_on_one_branch():
         assert metrics["root_speed_pcc"] > 0.9, (name, metrics["root_speed_pcc"])
 
 
+def test_velocity_damping_keeps_atlas_run_arm_on_one_branch():
+    """On the shipped run Atlas's right arm swept through another branch in a few frames
+    (shoulder yaw to its upper limit and back, elbow 0 -> 2.4 rad: up to 23 rad/s, activity PCC
+    0.695) with the joints' velocity weight at 1e-3 and acceleration weight 0.05. With the
+    defaults (0.01, 0.04) it stays on one branch: measured 12 rad/s at most, activity 0.890."""
+    robot = get_robot("atlas")
+    run = load_motion(RUN)
+    targets = build_targets(run, robot)
+    arm = [i for i, name in enumerate(robot.joint_names) if name.startswith("r_arm_")]
+    result = {}
+    for label, config in (("default", TeacherConfig()),
+                          ("before", TeacherConfig(velocity_weight=1e-3, acceleration_weight=0.05))):
+        traj = TeacherSolver(robot, config).solve(targets)
+        metrics = evaluate(run, robot, traj, targets.planted_points(), check_self_collision=False)
+        speed = np.abs(np.diff(traj.dof_pos[:, arm], axis=0)).max() * run.fps
+        result[label] = (float(speed), metrics["activity_pcc"])
+    assert result["before"][0] > 18.0, result  # the excursion this test guards against
+    assert result["default"][0] < 15.0, result
+    assert result["default"][1] > 0.85, result
+
+
 def test_forearm_points_aim_h1_forearms():
     """H1 has no hand link, so its robot file puts the SMPL wrists on the forearm as points.
     Before, only a weak elbow orientation aimed the forearm, and on the run both shoulder yaws
