@@ -107,6 +107,11 @@ class TeacherConfig:
     fresh_steps: int = 5  # the first steps each get a fresh factorisation ...
     factor_reuse: int = 6  # ... later ones reuse one factor for up to this many extra steps
     max_penetration: float = 0.004  # metres: a solve does not stop at the tolerance while a toe/heel point is deeper
+    # After the solve, raise the root wherever a toe/heel point is still below the ground, by
+    # that depth, blended over neighbouring frames (``lift_out_of_ground``): the ground term is
+    # a penalty, and where an ankle limit keeps a planted toe from reaching level (Berkeley's
+    # run, forefoot strike: 6.7 mm deep) the solve trades a few mm of depth for tracking.
+    lift_out_of_ground: bool = True
     tolerance: float = 5e-3  # stop when a step lowers the cost by less than this fraction (1e-2: ~8 % faster, but up to 6 mm ground penetration left on G1)
     initial_damping: float = 1e-3
     # The tolerance is relative to max(cost, this x frames). Robot-length thigh and shank made the
@@ -115,6 +120,26 @@ class TeacherConfig:
     # shipped-clip solves instead of 175). With the floor: 160, and medians on 36 held-out
     # clips x 12 robots within 0.1 mm and 0.006 PCC of the floorless solve.
     tolerance_floor_per_frame: float = 0.02
+
+
+LIFT_BLEND_S = 0.1  # how far (s) a lift fades out on either side of the frames that need it
+
+
+def lift_out_of_ground(lowest: np.ndarray, fps: float) -> np.ndarray:
+    """(T,) root heights to add so that no frame's lowest foot point (``lowest``, (T,) metres
+    above the ground) stays below 0: each sunk frame's depth, spread to its neighbours by a
+    Gaussian bump (sigma LIFT_BLEND_S / 2), and the maximum over those bumps taken, so that
+    every frame gets at least its own depth and the lift has no steps."""
+    depth = np.maximum(-np.asarray(lowest, dtype=float), 0.0)
+    lift = depth.copy()
+    if not depth.any():
+        return lift
+    sigma = max(LIFT_BLEND_S / 2.0 * fps, 1e-6)
+    for shift in range(1, int(np.ceil(4.0 * sigma)) + 1):  # beyond 4 sigma a bump is < 0.04 %
+        weight = np.exp(-0.5 * (shift / sigma) ** 2)
+        np.maximum(lift[shift:], weight * depth[:-shift], out=lift[shift:])
+        np.maximum(lift[:-shift], weight * depth[shift:], out=lift[:-shift])
+    return lift
 
 
 @functools.cache
@@ -461,6 +486,7 @@ class TeacherSolver:
                 p, rot, q, _ = self._per_frame_start(targets, p, rot, q, cfg.recentred_steps, w_rot=self.w_rot_coupled)
         cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN, work=work)
         error = work["keypoint_error"].copy()  # per frame, of the current state (the compiled kernel's FK)
+        lowest = work["foot_pos"][:, :, 2].min(axis=1)  # per frame, the current state's lowest toe/heel point
         have_hessian, fresh = True, False
         cost_floor = max(1e-12, cfg.tolerance_floor_per_frame * len(p))
         factor, frozen, reuses, factorisations, accepted = None, np.zeros(0, dtype=np.int64), 0, 0, 0
@@ -514,6 +540,7 @@ class TeacherSolver:
             improvement = (cost - new_cost) / max(cost, cost_floor)
             p, rot, q = candidate
             error = work["keypoint_error"].copy()  # from the evaluation of the accepted state
+            lowest = work["foot_pos"][:, :, 2].min(axis=1)
             accepted += 1
             # The tolerance is relative to the whole clip's cost, in which one frame's foot
             # pushed into the ground hardly counts (17.6 mm on one frame of GR1T2's walk was
@@ -537,6 +564,13 @@ class TeacherSolver:
             else:
                 cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN if refresh else GRADIENT, work=work)
             have_hessian, fresh = refresh, False
+        if cfg.lift_out_of_ground:
+            lift = lift_out_of_ground(lowest, targets.fps)
+            if lift.any():
+                p = p.copy()
+                p[:, 2] += lift
+                self._evaluate(targets, p, rot, q, build=COST, work=work)
+                error = work["keypoint_error"].copy()
         return RobotTrajectory(
             robot=self.robot.name, fps=targets.fps, root_pos=p, root_quat_wxyz=geo.matrix_to_quat_wxyz(rot),
             dof_pos=q, joint_names=self.robot.joint_names, joint_range=self.robot.joint_ranges.copy(),

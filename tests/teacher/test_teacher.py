@@ -584,11 +584,51 @@ def test_solve_goes_on_while_a_foot_is_in_the_ground():
         # Without the orientation re-centring and the per-point contacts, and at the old
         # acceleration weight, each of whose solves of this clip stops with under 4 mm left
         # either way: the rule is tested where it acts.
+        # The lift out of the ground after the solve is off: it would hide what the solve left.
         config = TeacherConfig(max_penetration=0.004 if guard else np.inf, recentre_orientations=False,
-                               acceleration_weight=0.1)
+                               acceleration_weight=0.1, lift_out_of_ground=False)
         depth[guard] = -foot_points_world(robot, TeacherSolver(robot, config).solve(targets))[..., 2].min()
     assert depth[False] > 0.010, depth  # the stop this test is about
     assert depth[True] < 0.004, depth
+
+
+def test_lift_out_of_ground_covers_every_sunk_frame_smoothly():
+    """Each frame gets at least its own depth, frames far from a sunk one get nothing, and the
+    lift fades out over LIFT_BLEND_S instead of stepping."""
+    from adamorph.teacher.solver import LIFT_BLEND_S, lift_out_of_ground
+
+    lowest = np.full(60, 0.02)
+    lowest[10], lowest[11], lowest[40] = -0.006, -0.005, -0.001
+    lowest[30] = 0.0  # touching is not sunk
+    lift = lift_out_of_ground(lowest, 30.0)
+    assert np.all(lift >= np.maximum(-lowest, 0.0) - 1e-15)
+    sigma = LIFT_BLEND_S / 2.0 * 30.0  # frames
+    bump = lambda frames: np.exp(-0.5 * (frames / sigma) ** 2)
+    # The maximum of the bumps, not their sum: frame 12 takes frame 11's, the larger there.
+    np.testing.assert_allclose(lift[[10, 11, 12, 40]], [0.006, 0.005, 0.005 * bump(1), 0.001])
+    assert lift[25] == 0.0 and lift[0] < 1e-6 and lift[59] == 0.0
+    assert np.abs(np.diff(lift)).max() < 0.6 * 0.006  # no full-depth step between frames
+    assert LIFT_BLEND_S > 0 and not lift_out_of_ground(np.full(5, 0.01), 30.0).any()
+
+
+def test_no_foot_point_ends_below_the_ground():
+    """Berkeley Humanoid's run (forefoot strike): an ankle pitch limit keeps the planted toe from
+    coming level, and the solve left it 6.7 mm deep (measured). The root is now raised by the
+    depth left, blended over neighbouring frames: no point below the ground, the rest of the
+    trajectory as solved."""
+    from adamorph.metrics import foot_points_world
+
+    robot = get_robot("berkeley_humanoid")
+    run = load_motion(RUN)
+    targets = build_targets(run, robot)
+    trajs = {lift: TeacherSolver(robot, TeacherConfig(lift_out_of_ground=lift)).solve(targets) for lift in (False, True)}
+    depth = {lift: -foot_points_world(robot, traj)[..., 2].min() for lift, traj in trajs.items()}
+    assert depth[False] > 0.004, depth  # the case this test is about
+    assert depth[True] <= 1e-9, depth
+    np.testing.assert_array_equal(trajs[True].dof_pos, trajs[False].dof_pos)
+    rise = trajs[True].root_pos[:, 2] - trajs[False].root_pos[:, 2]
+    assert rise.min() >= 0.0 and rise.max() <= depth[False] + 1e-9
+    np.testing.assert_array_equal(trajs[True].root_pos[:, :2], trajs[False].root_pos[:, :2])
 
 
 @pytest.mark.parametrize("name", ["unitree_g1", "booster_t1", "fourier_gr2", "apptronik_apollo", "atlas"])
