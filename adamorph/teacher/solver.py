@@ -135,6 +135,7 @@ def lift_out_of_ground(lowest: np.ndarray, fps: float) -> np.ndarray:
     if not depth.any():
         return lift
     sigma = max(LIFT_BLEND_S / 2.0 * fps, 1e-6)
+    # A dilation with multiplicative weights (scipy's grey_dilation adds its structure instead).
     for shift in range(1, int(np.ceil(4.0 * sigma)) + 1):  # beyond 4 sigma a bump is < 0.04 %
         weight = np.exp(-0.5 * (shift / sigma) ** 2)
         np.maximum(lift[shift:], weight * depth[:-shift], out=lift[shift:])
@@ -545,7 +546,7 @@ class TeacherSolver:
             # The tolerance is relative to the whole clip's cost, in which one frame's foot
             # pushed into the ground hardly counts (17.6 mm on one frame of GR1T2's walk was
             # 0.03 % of it): such a solve goes on, with a few more factorisations allowed.
-            sunk = work["foot_pos"][:, :, 2].min() < -cfg.max_penetration
+            sunk = lowest.min() < -cfg.max_penetration
             if fresh and scale == 1.0 and improvement < cfg.tolerance and not sunk:
                 cost = new_cost
                 break
