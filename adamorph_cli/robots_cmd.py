@@ -31,7 +31,7 @@ def robots(ctx: click.Context, as_json: bool) -> None:
         robot = get_robot(name)
         rows.append({"name": name, "dof": robot.dof, "height_m": round(robot.height, 3),
                      "mass_kg": round(robot.mass, 1), "maker": robot.spec.maker,
-                     "source": robot.spec.asset.package or robot.spec.asset.path, "licence": robot.spec.licence})
+                     "source": robot.spec.asset.package or robot.spec.asset.describe(), "licence": robot.spec.licence})
     if as_json:
         click.echo(json.dumps(rows, indent=2))
         return
@@ -43,35 +43,44 @@ def robots(ctx: click.Context, as_json: bool) -> None:
 
 
 @robots.command("add")
-@click.argument("model_file", type=click.Path(path_type=Path, dir_okay=False))
+@click.argument("model_file")
 @click.option("--name", required=True, help="Robot name (file stem of robots/<name>.toml).")
 @click.option("--out-dir", type=click.Path(path_type=Path, file_okay=False),
               help="Where to write the starter file (default: the registry folder).")
 @click.option("--maker", default="unknown", show_default=True)
 @click.option("--licence", default="unknown", show_default=True)
 @click.option("--force", is_flag=True, help="Overwrite an existing robot file of that name.")
-def add(model_file: Path, name: str, out_dir: Path | None, maker: str, licence: str, force: bool) -> None:
+def add(model_file: str, name: str, out_dir: Path | None, maker: str, licence: str, force: bool) -> None:
     """Write and validate a starter robot file from your own MJCF or URDF.
 
     The body map is guessed from body names (pelvis/torso, hip/knee/ankle, shoulder/elbow/wrist,
     left/right); review weights, scales and rest offsets in the written file.
 
+    MODEL_FILE may also name a model of the optional network sources, which download it on first
+    use (pip install mujoco-menagerie / robot_descriptions; a network is needed once):
+    mujoco_menagerie:ROBOT[/ENTRY] or robot_descriptions:MODULE[/PATH_ATTRIBUTE].
+
     \b
-    Example:
+    Examples:
       adamorph robots add ~/models/my_humanoid.urdf --name my_humanoid --maker ACME
+      adamorph robots add mujoco_menagerie:fourier_n1 --name fourier_n1 --maker Fourier
+      adamorph robots add robot_descriptions:h1_2_mj_description --name unitree_h1_2 --maker Unitree
     """
     from adamorph.errors import InputError  # noqa: PLC0415
     from adamorph.robots.registry import default_robots_dir  # noqa: PLC0415
-    from adamorph.robots.starter import write_starter_robot_file  # noqa: PLC0415
+    from adamorph.robots.starter import network_asset, write_starter_robot_file  # noqa: PLC0415
 
-    if not model_file.is_file():
-        raise InputError(f"{model_file}: no such file")
+    model: Path | str = model_file
+    if network_asset(model_file) is None:
+        model = Path(model_file)
+        if not model.is_file():
+            raise InputError(f"{model_file}: no such file")
     if not name.replace("_", "").isalnum():
         raise InputError(f"--name: {name!r} must be letters, digits and underscores")
     target_dir = out_dir or default_robots_dir()
     if (target_dir / f"{name}.toml").exists() and not force:
         raise InputError(f"{target_dir / (name + '.toml')}: robot file exists (use --force to overwrite)")
-    path = write_starter_robot_file(model_file, name, target_dir, maker=maker, licence=licence)
+    path = write_starter_robot_file(model, name, target_dir, maker=maker, licence=licence)
     click.echo(f"wrote {path} (validated); edit its [map.*] weights and offsets, then `adamorph ik ... --robots {name}`")
 
 

@@ -130,7 +130,7 @@ def _check_trajectory(traj: RobotTrajectory, robots: dict[str, Robot], clip: Hum
 
 def _model_source(robot: Robot) -> str:
     asset = robot.spec.asset
-    return f"{asset.package}:{asset.path}" if asset.package else str(robot.spec.source.parent / asset.path)
+    return asset.describe() if asset.kind != "file" else str(robot.spec.source.parent / asset.path)
 
 
 class RobotStream:

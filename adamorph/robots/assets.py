@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from adamorph.errors import InputError
 
+import importlib
 import xml.etree.ElementTree as ET
 from importlib.metadata import PackageNotFoundError, distribution
 from pathlib import Path
@@ -35,6 +36,75 @@ def locate_asset(package: str, relative_path: str) -> Path:
     if not path.is_file():
         raise AssetError(f"'{relative_path}' not found in package '{package}' ({path})")
     return path
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def fetch_menagerie_model(robot_name: str, entry: str = "") -> tuple[Path, Path]:
+    """(MJCF path, model folder) of a MuJoCo Menagerie model through the optional
+    ``mujoco-menagerie`` package, which downloads the folder on first use (or reads a local
+    checkout named by ``MENAGERIE_ROOT``)."""
+    try:
+        import mujoco_menagerie  # noqa: PLC0415 (optional dependency)
+    except ImportError:
+        raise AssetError("asset.source 'mujoco_menagerie' needs the optional package: pip install mujoco-menagerie "
+                         "(it downloads a model on first use, so that needs a network once)") from None
+    try:
+        robot = mujoco_menagerie.get(robot_name)
+    except LookupError as exc:
+        raise AssetError(f"mujoco_menagerie has no model '{robot_name}' ({_one_line(exc)})") from None
+    try:
+        path = Path(robot.xml(entry or robot.default_model))
+    except LookupError as exc:  # unknown entry point: the message lists the valid ones
+        raise AssetError(f"mujoco_menagerie '{robot_name}': {_one_line(exc)}") from None
+    except Exception as exc:  # noqa: BLE001 - downloads fail in many ways (URLError, OSError, checksum)
+        raise AssetError(f"mujoco_menagerie could not fetch '{robot_name}' ({_one_line(exc)}): the first load needs "
+                         "a network, or set MENAGERIE_ROOT to a local MuJoCo Menagerie checkout") from None
+    if not path.is_file():
+        raise AssetError(f"mujoco_menagerie '{robot_name}': '{path}' not found")
+    return path, path.parent
+
+
+def fetch_robot_description(description: str, attribute: str = "", fmt: str = "mjcf") -> tuple[Path, Path]:
+    """(model path, repository folder) of a ``robot_descriptions`` module, e.g.
+    ``h1_2_mj_description``; importing it clones the description's repository on first use.
+    ``attribute`` names the path attribute (default ``MJCF_PATH`` / ``URDF_PATH`` by format)."""
+    try:
+        importlib.import_module("robot_descriptions")
+    except ImportError:
+        raise AssetError("asset.source 'robot_descriptions' needs the optional package: pip install "
+                         "robot_descriptions (it clones a description on first use, so that needs a network once)") from None
+    module_name = f"robot_descriptions.{description}"
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name == module_name:
+            raise AssetError(f"robot_descriptions has no description '{description}'") from None
+        raise AssetError(f"robot_descriptions '{description}' needs a missing package ({_one_line(exc)})") from None
+    except Exception as exc:  # noqa: BLE001 - a failed git clone raises GitCommandError, OSError, ...
+        raise AssetError(f"robot_descriptions could not fetch '{description}' ({_one_line(exc)}): the first load "
+                         "needs a network") from None
+    attribute = attribute or ("URDF_PATH" if fmt == "urdf" else "MJCF_PATH")
+    value = getattr(module, attribute, None)
+    if not isinstance(value, (str, Path)):
+        offered = sorted(a for a in dir(module) if a.endswith("_PATH") or "_PATH_" in a)
+        raise AssetError(f"robot_descriptions '{description}' has no {attribute} (it offers: {', '.join(offered)})")
+    path = Path(value)
+    if not path.is_file():
+        raise AssetError(f"robot_descriptions '{description}': {attribute} '{path}' not found")
+    base = Path(getattr(module, "REPOSITORY_PATH", path.parent))
+    return path, base
+
+
+def fetch_network_model(source: str, name: str, entry: str = "", fmt: str = "mjcf") -> tuple[Path, Path]:
+    """(model path, base folder) from ``mujoco_menagerie`` or ``robot_descriptions``."""
+    if source == "mujoco_menagerie":
+        return fetch_menagerie_model(name, entry)
+    if source == "robot_descriptions":
+        return fetch_robot_description(name, entry, fmt)
+    raise AssetError(f"unknown network asset source '{source}'")
 
 
 def _resolve_mesh_path(filename: str, urdf_dir: Path, package_dirs: dict[str, Path]) -> str:

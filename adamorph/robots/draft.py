@@ -61,6 +61,18 @@ def _fmt(v: np.ndarray | list[float]) -> str:
     return "[" + ", ".join(f"{float(x):.6g}" for x in v) + "]"
 
 
+def _asset_lines(asset: AssetSpec) -> list[str]:
+    if asset.kind == "mujoco_menagerie":
+        lines = ['source = "mujoco_menagerie"  # downloaded on first use (needs a network once)',
+                 f"robot = {json.dumps(asset.remote_name)}"]
+        return lines + ([f"entry = {json.dumps(asset.remote_entry)}"] if asset.remote_entry else [])
+    if asset.kind == "robot_descriptions":
+        lines = ['source = "robot_descriptions"  # cloned on first use (needs a network once)',
+                 f"description = {json.dumps(asset.remote_name)}"]
+        return lines + ([f"attribute = {json.dumps(asset.remote_entry)}"] if asset.remote_entry else [])
+    return [f"package = {json.dumps(asset.package)}", f"path = {json.dumps(asset.path)}"]
+
+
 def draft_robot_toml(
     name: str,
     model: mujoco.MjModel,
@@ -96,8 +108,7 @@ def draft_robot_toml(
         f"root_body = {json.dumps(root_body)}",
         "",
         "[asset]",
-        f"package = {json.dumps(asset.package)}",
-        f"path = {json.dumps(asset.path)}",
+        *_asset_lines(asset),
         f"format = {json.dumps(asset.format)}",
         f"add_free_joint = {'true' if asset.add_free_joint else 'false'}",
     ]

@@ -9,10 +9,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from adamorph.robots.assets import AssetError, compile_model, locate_asset
+from adamorph.robots.assets import AssetError, compile_model, fetch_network_model, locate_asset
 from adamorph.robots.kinematics import FKResult, forward_kinematics_full, jacobians
 from adamorph.robots.measure import standing_height
-from adamorph.robots.spec import RobotSpec
+from adamorph.robots.spec import NETWORK_SOURCES, RobotSpec
 from adamorph.robots.tree import KinematicsError, KinematicTree, tree_from_model
 
 
@@ -121,6 +121,8 @@ class Robot:
 
 def asset_path(spec: RobotSpec) -> tuple[Path, Path]:
     """The model file and the folder its ``package_dirs`` are relative to."""
+    if spec.asset.kind in NETWORK_SOURCES:
+        return fetch_network_model(spec.asset.kind, spec.asset.remote_name, spec.asset.remote_entry, spec.asset.format)
     if not spec.asset.package:  # a user's own file, e.g. from `robots add`
         path = (spec.source.parent / spec.asset.path).resolve()
         if not path.is_file():

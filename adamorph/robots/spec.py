@@ -24,6 +24,12 @@ class RobotSpecError(InputError):
     """A robot file is malformed or does not match its model; the message is one line."""
 
 
+# Where a model file comes from. "wheel" and "file" work offline; the two network sources are
+# optional packages that download a model on its first use (needs a network once, then cached).
+ASSET_SOURCES = ("wheel", "file", "mujoco_menagerie", "robot_descriptions")
+NETWORK_SOURCES = ("mujoco_menagerie", "robot_descriptions")
+
+
 @dataclass(frozen=True)
 class AssetSpec:
     package: str  # pip distribution name that ships the file ("" for a plain file)
@@ -31,6 +37,22 @@ class AssetSpec:
     format: str  # "mjcf" or "urdf"
     package_dirs: dict[str, str] = field(default_factory=dict)  # URDF package:// name -> path in dist
     add_free_joint: bool = True
+    source: str = ""  # one of ASSET_SOURCES; "" = "wheel" when ``package`` is set, else "file"
+    # Network sources: the Menagerie model folder ("unitree_g1") or robot_descriptions module
+    # ("h1_2_mj_description"), and the Menagerie entry point ("g1_with_hands") or module
+    # attribute ("MJCF_PATH_WITH_HANDS"); an empty entry takes the default.
+    remote_name: str = ""
+    remote_entry: str = ""
+
+    @property
+    def kind(self) -> str:
+        return self.source or ("wheel" if self.package else "file")
+
+    def describe(self) -> str:
+        """Where the model comes from, in one short string (listings, MCAP metadata)."""
+        if self.kind in NETWORK_SOURCES:
+            return f"{self.kind}:{self.remote_name}" + (f"/{self.remote_entry}" if self.remote_entry else "")
+        return f"{self.package}:{self.path}" if self.package else self.path
 
 
 @dataclass(frozen=True)
@@ -100,6 +122,33 @@ def _quat(value: Any, where: str, fail) -> tuple[float, float, float, float]:
     return tuple(v / norm for v in q)  # type: ignore[return-value]
 
 
+def _parse_asset(asset_t: dict, fail) -> AssetSpec:
+    source = str(asset_t.get("source", ""))
+    if source and source not in ASSET_SOURCES:
+        raise fail(f"asset.source must be one of {', '.join(ASSET_SOURCES)}, not '{source}'")
+    remote_name = remote_entry = ""
+    if source in NETWORK_SOURCES:
+        key, entry_key = ("robot", "entry") if source == "mujoco_menagerie" else ("description", "attribute")
+        remote_name = _get(asset_t, key, str, "asset.", fail)
+        remote_entry = str(asset_t.get(entry_key, ""))
+        default_format = "urdf" if remote_entry.startswith("URDF") else "mjcf"
+        fmt = str(asset_t.get("format", default_format))
+        path = str(asset_t.get("path", ""))
+    else:
+        fmt = _get(asset_t, "format", str, "asset.", fail)
+        path = _get(asset_t, "path", str, "asset.", fail)
+    if fmt not in ("mjcf", "urdf"):
+        raise fail(f"asset.format must be 'mjcf' or 'urdf', not '{fmt}'")
+    if source == "mujoco_menagerie" and fmt != "mjcf":
+        raise fail("asset.format: MuJoCo Menagerie models are MJCF")
+    package = str(asset_t.get("package", ""))
+    if source == "wheel" and not package:
+        raise fail("asset.source 'wheel' needs asset.package (the pip distribution that ships the model)")
+    return AssetSpec(package=package, path=path, format=fmt, package_dirs=dict(asset_t.get("package_dirs", {})),
+                     add_free_joint=bool(asset_t.get("add_free_joint", True)), source=source,
+                     remote_name=remote_name, remote_entry=remote_entry)
+
+
 def parse_robot_file(path: Path) -> RobotSpec:
     """Read and check one robot file (schema only)."""
     path = Path(path)
@@ -114,17 +163,7 @@ def parse_robot_file(path: Path) -> RobotSpec:
     name = _get(data, "name", str, "", fail)
     if name != path.stem:
         raise fail(f"name '{name}' does not match the file name '{path.stem}'")
-    asset_t = _get(data, "asset", dict, "", fail)
-    fmt = _get(asset_t, "format", str, "asset.", fail)
-    if fmt not in ("mjcf", "urdf"):
-        raise fail(f"asset.format must be 'mjcf' or 'urdf', not '{fmt}'")
-    asset = AssetSpec(
-        package=str(asset_t.get("package", "")),
-        path=_get(asset_t, "path", str, "asset.", fail),
-        format=fmt,
-        package_dirs=dict(asset_t.get("package_dirs", {})),
-        add_free_joint=bool(asset_t.get("add_free_joint", True)),
-    )
+    asset = _parse_asset(_get(data, "asset", dict, "", fail), fail)
     scale_t = _get(data, "scale", dict, "", fail)
     scale = {}
     for seg in SCALE_SEGMENTS:

@@ -14,10 +14,10 @@ import tempfile
 from pathlib import Path
 
 from adamorph.errors import InputError
-from adamorph.robots.assets import compile_model, guess_format
+from adamorph.robots.assets import compile_model, fetch_network_model, guess_format
 from adamorph.robots.draft import draft_robot_toml
 from adamorph.robots.registry import default_robots_dir, load_robot_file
-from adamorph.robots.spec import AssetSpec, RobotSpecError
+from adamorph.robots.spec import NETWORK_SOURCES, AssetSpec, RobotSpecError
 from adamorph.robots.tree import KinematicTree, tree_from_model
 
 # Keywords per SMPL part, in priority order; "first" picks the body nearest the root among the
@@ -90,17 +90,46 @@ def _root_body_name(model_path: Path, fmt: str) -> str:
     return model.body(children[0]).name
 
 
+def network_asset(model: str) -> AssetSpec | None:
+    """The asset of ``mujoco_menagerie:ROBOT[/ENTRY]`` or ``robot_descriptions:MODULE[/ATTRIBUTE]``
+    (``ENTRY``: a Menagerie entry point such as ``g1_with_hands``; ``ATTRIBUTE``: a path attribute
+    such as ``MJCF_PATH_WITH_HANDS`` or ``URDF_PATH``), or None for a file path."""
+    source, sep, rest = model.partition(":")
+    if not sep or source not in NETWORK_SOURCES:
+        return None
+    remote_name, _, remote_entry = rest.partition("/")
+    if not remote_name:
+        raise InputError(f"{model}: name a model after '{source}:'")
+    fmt = "urdf" if remote_entry.startswith("URDF") else "mjcf"
+    return AssetSpec(package="", path="", format=fmt, source=source, remote_name=remote_name, remote_entry=remote_entry)
+
+
+def _menagerie_licence(asset: AssetSpec) -> str:
+    import mujoco_menagerie  # noqa: PLC0415 (optional; already imported by the fetch)
+
+    return str(mujoco_menagerie.get(asset.remote_name).license)
+
+
 def write_starter_robot_file(
-    model_path: Path,
+    model_path: Path | str,
     name: str,
     out_dir: Path | None = None,
     maker: str = "unknown",
     licence: str = "unknown",
 ) -> Path:
-    """Inspect a user MJCF/URDF, guess the map, write ``<out_dir>/<name>.toml`` and validate it."""
-    given, model_path = model_path, Path(model_path).resolve()
+    """Inspect an MJCF/URDF, guess the map, write ``<out_dir>/<name>.toml`` and validate it.
+
+    ``model_path`` is a file, or a network source (``network_asset``): the starter file then
+    names that source, and loading it fetches the model (cached after the first time)."""
+    given = model_path
+    asset = network_asset(str(model_path))
     out_dir = Path(out_dir or default_robots_dir())
-    fmt = guess_format(model_path)
+    if asset is not None:
+        model_path, _ = fetch_network_model(asset.kind, asset.remote_name, asset.remote_entry, asset.format)
+        if licence == "unknown" and asset.kind == "mujoco_menagerie":
+            licence = _menagerie_licence(asset)
+    model_path = Path(model_path).resolve()
+    fmt = asset.format if asset is not None else guess_format(model_path)
     try:
         root = _root_body_name(model_path, fmt)
         model = compile_model(model_path, fmt, root)
@@ -109,10 +138,9 @@ def write_starter_robot_file(
         if str(exc).startswith((str(given), str(model_path))):
             raise
         raise RobotSpecError(f"{given}: {exc} (write the robot file by hand: see robots/README.md)") from None
-    asset = AssetSpec(package="", path=str(model_path), format=fmt)
-    text = draft_robot_toml(
-        name, model, asset, root, body_map, feet, maker, licence, description=f"starter file from {model_path.name}"
-    )
+    asset = asset or AssetSpec(package="", path=str(model_path), format=fmt)
+    text = draft_robot_toml(name, model, asset, root, body_map, feet, maker, licence,
+                            description=f"starter file from {given if asset.kind != 'file' else model_path.name}")
     path = out_dir / f"{name}.toml"
     created = not out_dir.exists()
     out_dir.mkdir(parents=True, exist_ok=True)
