@@ -24,6 +24,7 @@ SELF_COLLISION_DEPTH_M = 0.01  # ignore grazing contacts (mesh hulls touch at re
 # signals get the same Gaussian low-pass (sigma 67 ms = 2 frames at 30 fps) before correlating.
 # ``*_raw`` keys report the unfiltered figures too.
 ENVELOPE_SIGMA_S = 2.0 / 30.0
+ACTIVITY_REFERENCE_SIGMA_FRAMES = 1.0  # see ``smoothed_human_activity_pcc``
 
 
 def pearson(a: np.ndarray, b: np.ndarray) -> float:
@@ -47,6 +48,25 @@ def human_activity(local_rotations: np.ndarray, fps: float, joints: list[int] | 
         local_rotations = local_rotations[:, [j - 1 for j in joints]]
     rel = np.swapaxes(local_rotations[:-1], -1, -2) @ local_rotations[1:]
     return np.linalg.norm(geo.so3_log(rel), axis=-1).mean(axis=1) * fps
+
+
+def smoothed_rotations(rotations: np.ndarray, sigma_frames: float) -> np.ndarray:
+    """(T, ..., 3, 3) rotations low-passed in time: a Gaussian on their 6D form, then Gram-Schmidt."""
+    six = gaussian_filter1d(geo.matrix_to_rot6d(rotations), sigma_frames, axis=0, mode="nearest")
+    return geo.rot6d_to_matrix(six)
+
+
+def smoothed_human_activity_pcc(clip: HumanClip, robot: Robot, sigma_frames: float = ACTIVITY_REFERENCE_SIGMA_FRAMES) -> float:
+    """Activity PCC of the human's own motion, lightly smoothed, against the human: what a
+    retarget that copied the human's joint rotations exactly, but without their frame-to-frame
+    jitter (sigma = 1 frame), would score. Capture jitter (marker noise, impact spikes at foot
+    strike) is part of the human activity signal, and a smooth retarget cannot reproduce it: on
+    runs this reference falls well below 1, so it tells how much of a low activity PCC is the
+    clip, not the retarget."""
+    joints = driving_joints(robot, clip.missing_joints)
+    human = human_activity(clip.local_rotations, clip.fps, joints)
+    smoothed = human_activity(smoothed_rotations(clip.local_rotations, sigma_frames), clip.fps, joints)
+    return envelope_pcc(human, smoothed, clip.fps)[0]
 
 
 def driving_joints(robot: Robot, missing: list[str]) -> list[int]:
@@ -177,6 +197,7 @@ def evaluate(clip: HumanClip, robot: Robot, traj: RobotTrajectory, contacts: np.
     signals = consistency_signals(clip, robot, traj)
     out["root_speed_pcc"], out["root_speed_pcc_raw"] = envelope_pcc(*signals["root_speed"], fps)
     out["activity_pcc"], out["activity_pcc_raw"] = envelope_pcc(*signals["activity"], fps)
+    out["activity_pcc_smoothed_human"] = smoothed_human_activity_pcc(clip, robot)
     feet = foot_points_world(robot, traj)
     out["penetration_mm"] = float(max(0.0, -feet[..., 2].min()) * 1000)
     if contacts is not None and len(contacts) > 1:

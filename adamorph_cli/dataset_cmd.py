@@ -26,8 +26,11 @@ def dataset() -> None:
 @click.option("--fps", default=30.0, show_default=True, help="Frame rate the clips are resampled to.")
 @click.option("--workers", type=int, default=None, help="Processes, one clip each (default: one per CPU core).")
 @click.option("--limit", type=int, default=0, help="Only the first N clips (sorted), e.g. for a trial run.")
+@click.option("--smoothing", type=click.FloatRange(min=0.0, min_open=True), default=1.0, show_default=True,
+              help="Scale of the joints' velocity and acceleration weights: below 1 follows the "
+                   "capture's fast detail more closely (higher activity PCC) at more jerk.")
 def build(inputs: tuple[Path, ...], output: Path, robot_names: tuple[str, ...], fps: float, workers: int | None,
-          limit: int) -> None:
+          limit: int, smoothing: float) -> None:
     """Label every clip of INPUTS (files or folders of BVH / AMASS npz / convert's MCAP) with the
     teacher for every robot, one HDF5 file per clip under OUTPUT/clips.
 
@@ -45,6 +48,7 @@ def build(inputs: tuple[Path, ...], output: Path, robot_names: tuple[str, ...], 
     from adamorph.model.dataset import build_dataset, find_sources  # noqa: PLC0415 - heavy imports after --help
     from adamorph.motion.load import MAX_OUTPUT_FPS, LoadOptions  # noqa: PLC0415
     from adamorph.teacher.batch import resolve_robot_names  # noqa: PLC0415
+    from adamorph.teacher.solver import TeacherConfig  # noqa: PLC0415
 
     if not 0 < fps <= MAX_OUTPUT_FPS:
         raise InputError(f"--fps: frame rate must be between 0 and {MAX_OUTPUT_FPS:g} Hz, got {fps:g}")
@@ -73,7 +77,9 @@ def build(inputs: tuple[Path, ...], output: Path, robot_names: tuple[str, ...], 
         def progress(clip_id: str, done: int, total: int) -> None:
             bar.update(task, completed=done, total=total, name=clip_id)
 
-        report = build_dataset(sources, output, names, LoadOptions(fps=fps), workers=workers, progress=progress,
+        config = TeacherConfig().with_smoothing(smoothing) if smoothing != 1.0 else None
+        report = build_dataset(sources, output, names, LoadOptions(fps=fps), config=config, workers=workers,
+                               progress=progress,
                                strict=bool(click.get_current_context().obj.get("debug")))
     if report.built or report.kept:
         click.echo(f"{output}: {len(report.built)} clips labelled now, {len(report.kept)} kept from earlier runs, "

@@ -24,8 +24,11 @@ from adamorph_cli.tables import print_metrics, result_console
 @click.option("--avoid-self-collision", is_flag=True,
               help="Push penetrating body pairs (arms vs torso/hips, foot vs foot) apart with MuJoCo "
                    "contacts. About 5-10x slower; fewer self-collision frames.")
+@click.option("--smoothing", type=click.FloatRange(min=0.0, min_open=True), default=1.0, show_default=True,
+              help="Scale of the joints' velocity and acceleration weights: below 1 follows the "
+                   "capture's fast detail more closely (higher activity PCC) at more jerk.")
 def ik(source: Path, robot_names: tuple[str, ...], output: Path | None, h5_path: Path | None, fps: float,
-       workers: int | None, avoid_self_collision: bool) -> None:
+       workers: int | None, avoid_self_collision: bool, smoothing: float) -> None:
     """Retarget a clip onto robots with the optimisation teacher (whole-clip Levenberg-Marquardt).
 
     SOURCE is an MCAP from `adamorph convert`, or a BVH / AMASS npz file (converted on the fly).
@@ -36,6 +39,7 @@ def ik(source: Path, robot_names: tuple[str, ...], output: Path | None, h5_path:
       adamorph ik out/bandai_walk_normal.mcap --robots all -o out/walk_robots.mcap --h5 out/walk.h5
       adamorph ik examples/data/bandai_run_normal.bvh --robots unitree_g1,booster_t1 --h5 run.h5
       adamorph ik examples/data/bandai_wave_right_hand.bvh --robots unitree_h1 --h5 wave.h5 --avoid-self-collision
+      adamorph ik examples/data/bandai_run_normal.bvh --robots all --h5 run_sharp.h5 --smoothing 0.5
     """
     from adamorph.io.atomic import refuse_overwriting_inputs  # noqa: PLC0415 - heavy imports after --help
     from adamorph.io.hdf5 import write_robot_h5  # noqa: PLC0415
@@ -61,6 +65,7 @@ def ik(source: Path, robot_names: tuple[str, ...], output: Path | None, h5_path:
                   TextColumn("{task.fields[name]}"), console=console, transient=True) as bar:
         task = bar.add_task("ik", total=len(names), name="")
         config = TeacherConfig(self_collision_weight=SELF_COLLISION_WEIGHT if avoid_self_collision else 0.0)
+        config = config.with_smoothing(smoothing) if smoothing != 1.0 else config
         results = run_teacher(clip, names, config, workers=workers,
                               progress=lambda n: bar.update(task, advance=1, name=n))
     table = metrics_table(clip, results)

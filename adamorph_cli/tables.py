@@ -8,7 +8,8 @@ from rich.table import Table
 # Columns of the printed table, in order: (key, label, format).
 METRIC_COLUMNS = (
     ("keypoint_error_mm", "kp err mm", "{:.1f}"), ("root_speed_pcc", "root PCC", "{:.3f}"),
-    ("activity_pcc", "activity PCC", "{:.3f}"), ("limit_violations", "limit viol.", "{:d}"),
+    ("activity_pcc", "activity PCC", "{:.3f}"), ("activity_pcc_smoothed_human", "activity ref", "{:.3f}"),
+    ("limit_violations", "limit viol.", "{:d}"),
     ("foot_skate_mps", "skate m/s", "{:.3f}"), ("penetration_mm", "penetr. mm", "{:.1f}"),
     ("planted_roll_deg", "foot roll deg", "{:.1f}"),
     ("jerk_p95_radps3", "jerk p95", "{:.0f}"), ("self_collision_frames", "self-coll. fr", "{:d}"),

@@ -121,6 +121,17 @@ class TeacherConfig:
     # clips x 12 robots within 0.1 mm and 0.006 PCC of the floorless solve.
     tolerance_floor_per_frame: float = 0.02
 
+    def with_smoothing(self, factor: float) -> "TeacherConfig":
+        """The joints' velocity and acceleration weights scaled by ``factor`` (the root's are
+        kept: they hold the root's speed profile and contact switches). Below 1 the labels follow
+        the capture's frame-scale detail more closely, at more jerk: on 432 held-out solves 0.5
+        and 0.25 took the walk/run activity PCC median 0.893 -> 0.896 / 0.901 at +26 / +58 %
+        jerk p95 (docs/teacher.md)."""
+        if not factor > 0:
+            raise ValueError(f"smoothing factor must be > 0, got {factor}")
+        return dataclasses.replace(self, velocity_weight=self.velocity_weight * factor,
+                                   acceleration_weight=self.acceleration_weight * factor)
+
 
 LIFT_BLEND_S = 0.1  # how far (s) a lift fades out on either side of the frames that need it
 

@@ -55,6 +55,12 @@ def dataset_consistency_figure(report, path: str | Path) -> Path:
                    flierprops={"markersize": 3, "alpha": 0.5})
         ax.set_yticks(np.arange(1, len(names) + 1), names, fontsize=8)
         ax.axvline(target, color="tab:red", ls="--", lw=1, label=f"target {target:g}")
+        if key == "activity_pcc":  # what the human's own motion, smoothed by 1 frame, scores
+            reference = report.per_robot("activity_pcc_smoothed_human")
+            medians = [np.nanmedian(reference[n]) if len(reference.get(n, ())) else np.nan for n in names]
+            if np.isfinite(medians).any():
+                ax.plot(medians, np.arange(1, len(names) + 1), "D", color="black", markersize=4,
+                        label="median of the human's own motion, smoothed 1 frame")
         ax.set_title(f"{title} over {len(report.clips)} clips")
         ax.grid(axis="x", alpha=0.3)
         ax.legend(fontsize=8, loc="lower left")

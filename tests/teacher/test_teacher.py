@@ -453,6 +453,43 @@ def test_velocity_damping_keeps_atlas_run_arm_on_one_branch():
     assert result["default"][1] > 0.85, result
 
 
+def test_smoothing_factor_trades_jerk_for_fast_detail():
+    """``--smoothing`` scales only the joints' velocity and acceleration weights; less smoothing
+    follows the capture's frame-scale detail: more jerk, the tracking no worse."""
+    config = TeacherConfig().with_smoothing(0.25)
+    assert config.velocity_weight == pytest.approx(0.25 * TeacherConfig().velocity_weight)
+    assert config.acceleration_weight == pytest.approx(0.25 * TeacherConfig().acceleration_weight)
+    assert config.root_acceleration_weight == TeacherConfig().root_acceleration_weight
+    with pytest.raises(ValueError):
+        TeacherConfig().with_smoothing(0.0)
+    robot = get_robot("unitree_g1")
+    run = load_motion(RUN)
+    targets = build_targets(run, robot)
+    scores = {}
+    for factor in (1.0, 0.25):
+        traj = TeacherSolver(robot, TeacherConfig().with_smoothing(factor)).solve(targets)
+        scores[factor] = evaluate(run, robot, traj, targets.planted_points(), check_self_collision=False)
+    assert scores[0.25]["jerk_p95_radps3"] > 1.2 * scores[1.0]["jerk_p95_radps3"], scores
+    assert scores[0.25]["keypoint_error_mm"] < scores[1.0]["keypoint_error_mm"] + 0.5, scores
+
+
+def test_cli_smoothing_option(tmp_path):
+    from click.testing import CliRunner  # noqa: PLC0415
+
+    from adamorph.io.hdf5 import read_robot_h5  # noqa: PLC0415
+    from adamorph_cli.main import cli  # noqa: PLC0415
+
+    jerk = {}
+    for factor in ("1", "0.25"):
+        out = tmp_path / f"run_{factor}.h5"
+        result = CliRunner().invoke(cli, ["ik", str(RUN), "--robots", "unitree_g1", "--h5", str(out), "--workers", "1",
+                                          "--smoothing", factor])
+        assert result.exit_code == 0, result.output
+        dof = read_robot_h5(out)[0]["unitree_g1"].dof_pos
+        jerk[factor] = float(np.percentile(np.abs(np.diff(dof, n=3, axis=0)).mean(axis=1), 95))
+    assert jerk["0.25"] > 1.2 * jerk["1"], jerk
+
+
 def test_forearm_points_aim_h1_forearms():
     """H1 has no hand link, so its robot file puts the SMPL wrists on the forearm as points.
     Before, only a weak elbow orientation aimed the forearm, and on the run both shoulder yaws
