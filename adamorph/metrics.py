@@ -42,12 +42,17 @@ def speed(positions: np.ndarray, fps: float) -> np.ndarray:
     return np.linalg.norm(np.diff(positions, axis=0), axis=-1) * fps
 
 
+def joint_angular_speeds(local_rotations: np.ndarray, fps: float) -> np.ndarray:
+    """(T-1, J) angular speed (rad/s) of each joint's local rotation between frames."""
+    rel = np.swapaxes(local_rotations[:-1], -1, -2) @ local_rotations[1:]
+    return np.linalg.norm(geo.so3_log(rel), axis=-1) * fps
+
+
 def human_activity(local_rotations: np.ndarray, fps: float, joints: list[int] | None = None) -> np.ndarray:
     """(T-1,) mean angular speed (rad/s) over body joints (indices 1..21; default all 21)."""
     if joints is not None:
         local_rotations = local_rotations[:, [j - 1 for j in joints]]
-    rel = np.swapaxes(local_rotations[:-1], -1, -2) @ local_rotations[1:]
-    return np.linalg.norm(geo.so3_log(rel), axis=-1).mean(axis=1) * fps
+    return joint_angular_speeds(local_rotations, fps).mean(axis=1)
 
 
 def smoothed_rotations(rotations: np.ndarray, sigma_frames: float) -> np.ndarray:
@@ -63,10 +68,25 @@ def smoothed_human_activity_pcc(clip: HumanClip, robot: Robot, sigma_frames: flo
     strike) is part of the human activity signal, and a smooth retarget cannot reproduce it: on
     runs this reference falls well below 1, so it tells how much of a low activity PCC is the
     clip, not the retarget."""
-    joints = driving_joints(robot, clip.missing_joints)
-    human = human_activity(clip.local_rotations, clip.fps, joints)
-    smoothed = human_activity(smoothed_rotations(clip.local_rotations, sigma_frames), clip.fps, joints)
-    return envelope_pcc(human, smoothed, clip.fps)[0]
+    raw, smoothed = _reference_speeds(clip.local_rotations, clip.fps, sigma_frames)
+    columns = [j - 1 for j in driving_joints(robot, clip.missing_joints)]
+    return envelope_pcc(raw[:, columns].mean(axis=1), smoothed[:, columns].mean(axis=1), clip.fps)[0]
+
+
+# Every robot of a clip needs the same per-joint speeds; scoring 12 robots recomputed them 12
+# times (13.0 min against 8.2 for `metrics` on the whole corpus). The last few clips' are kept.
+_REFERENCE_CACHE: list[tuple[np.ndarray, float, float, np.ndarray, np.ndarray]] = []
+
+
+def _reference_speeds(local_rotations: np.ndarray, fps: float, sigma_frames: float) -> tuple[np.ndarray, np.ndarray]:
+    for rotations, cached_fps, sigma, raw, smoothed in _REFERENCE_CACHE:
+        if rotations is local_rotations and cached_fps == fps and sigma == sigma_frames:
+            return raw, smoothed
+    raw = joint_angular_speeds(local_rotations, fps)
+    smoothed = joint_angular_speeds(smoothed_rotations(local_rotations, sigma_frames), fps)
+    _REFERENCE_CACHE.insert(0, (local_rotations, fps, sigma_frames, raw, smoothed))
+    del _REFERENCE_CACHE[4:]
+    return raw, smoothed
 
 
 def driving_joints(robot: Robot, missing: list[str]) -> list[int]:
