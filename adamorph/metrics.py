@@ -68,25 +68,28 @@ def smoothed_human_activity_pcc(clip: HumanClip, robot: Robot, sigma_frames: flo
     strike) is part of the human activity signal, and a smooth retarget cannot reproduce it: on
     runs this reference falls well below 1, so it tells how much of a low activity PCC is the
     clip, not the retarget."""
-    raw, smoothed = _reference_speeds(clip.local_rotations, clip.fps, sigma_frames)
     columns = [j - 1 for j in driving_joints(robot, clip.missing_joints)]
-    return envelope_pcc(raw[:, columns].mean(axis=1), smoothed[:, columns].mean(axis=1), clip.fps)[0]
+    raw = _clip_joint_speeds(clip.local_rotations, clip.fps)[:, columns].mean(axis=1)
+    smoothed = _clip_joint_speeds(clip.local_rotations, clip.fps, sigma_frames)[:, columns].mean(axis=1)
+    return envelope_pcc(raw, smoothed, clip.fps)[0]
 
 
-# Every robot of a clip needs the same per-joint speeds; scoring 12 robots recomputed them 12
-# times: `metrics` on the whole corpus took 13.0 min, 7.8 with this cache. The last few clips' are kept.
-_REFERENCE_CACHE: list[tuple[np.ndarray, float, float, np.ndarray, np.ndarray]] = []
+# Every robot of a clip needs the same per-joint speeds (its activity signal, the reference's);
+# scoring 12 robots recomputed them 12 times: `metrics` on the whole corpus took 13.0 min, 7.8
+# with this cache. The last few clips' are kept, keyed by the rotation array itself.
+_SPEED_CACHE: list[tuple[np.ndarray, float, float, np.ndarray]] = []
 
 
-def _reference_speeds(local_rotations: np.ndarray, fps: float, sigma_frames: float) -> tuple[np.ndarray, np.ndarray]:
-    for rotations, cached_fps, sigma, raw, smoothed in _REFERENCE_CACHE:
+def _clip_joint_speeds(local_rotations: np.ndarray, fps: float, sigma_frames: float = 0.0) -> np.ndarray:
+    """``joint_angular_speeds`` of all joints, of the rotations smoothed by ``sigma_frames`` (0: as they are)."""
+    for rotations, cached_fps, sigma, speeds in _SPEED_CACHE:
         if rotations is local_rotations and cached_fps == fps and sigma == sigma_frames:
-            return raw, smoothed
-    raw = joint_angular_speeds(local_rotations, fps)
-    smoothed = joint_angular_speeds(smoothed_rotations(local_rotations, sigma_frames), fps)
-    _REFERENCE_CACHE.insert(0, (local_rotations, fps, sigma_frames, raw, smoothed))
-    del _REFERENCE_CACHE[4:]
-    return raw, smoothed
+            return speeds
+    source = smoothed_rotations(local_rotations, sigma_frames) if sigma_frames > 0 else local_rotations
+    speeds = joint_angular_speeds(source, fps)
+    _SPEED_CACHE.insert(0, (local_rotations, fps, sigma_frames, speeds))
+    del _SPEED_CACHE[8:]
+    return speeds
 
 
 def driving_joints(robot: Robot, missing: list[str]) -> list[int]:
@@ -179,7 +182,8 @@ def consistency_signals(clip: HumanClip, robot: Robot, traj: RobotTrajectory) ->
     drive this robot, rad/s; robot mean |dq/dt|)."""
     if clip.num_frames != traj.num_frames:
         raise ValueError(f"{traj.robot}: {traj.num_frames} frames, the human clip {clip.num_frames}")
-    human = human_activity(clip.local_rotations, clip.fps, driving_joints(robot, clip.missing_joints))
+    columns = [j - 1 for j in driving_joints(robot, clip.missing_joints)]
+    human = _clip_joint_speeds(clip.local_rotations, clip.fps)[:, columns].mean(axis=1)
     return {"root_speed": (speed(clip.root_position, clip.fps), speed(robot_pelvis_positions(robot, traj), traj.fps)),
             "activity": (human, robot_activity(traj.dof_pos, traj.fps))}
 
