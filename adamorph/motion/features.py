@@ -75,10 +75,14 @@ def compute_features(root_position: np.ndarray, root_rotation: np.ndarray,
 
 
 def dead_reckon(linear_velocity: np.ndarray, angular_velocity: np.ndarray, fps: float,
-                start_position: np.ndarray, start_rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                start_position: np.ndarray, start_rotation: np.ndarray,
+                gravity: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Integrate base-frame velocities into a world trajectory (positions (T,3), rotations (T,3,3)).
 
     A sequential scan: each step depends on the previous orientation, so only time is looped.
+    With ``gravity`` (T, 3), a projected gravity per frame (e.g. a model's prediction), every
+    integrated orientation is tilted by the smallest rotation that makes its own projected
+    gravity match: roll and pitch then follow ``gravity`` and cannot drift; yaw is integrated.
     """
     num_frames = linear_velocity.shape[0]
     dt = 1.0 / fps
@@ -87,7 +91,19 @@ def dead_reckon(linear_velocity: np.ndarray, angular_velocity: np.ndarray, fps: 
     position = np.empty((num_frames, 3))
     rotation[0] = start_rotation
     position[0] = start_position
+    if gravity is not None:
+        gravity = gravity / np.maximum(np.linalg.norm(gravity, axis=-1, keepdims=True), 1e-9)
+        rotation[0] = _hold_gravity(rotation[0], gravity[0])
     for t in range(1, num_frames):
         rotation[t] = geo.orthonormalize(rotation[t - 1] @ steps[t])
+        if gravity is not None:
+            rotation[t] = _hold_gravity(rotation[t], gravity[t])
         position[t] = position[t - 1] + rotation[t] @ linear_velocity[t] * dt
     return position, rotation
+
+
+def _hold_gravity(rotation: np.ndarray, gravity: np.ndarray) -> np.ndarray:
+    """R C, with C the smallest body-frame rotation taking ``gravity`` onto R's own projected
+    gravity R^T [0, 0, -1], so that (R C)^T [0, 0, -1] = ``gravity``."""
+    current = rotation.T @ GRAVITY_WORLD
+    return rotation @ geo.rotation_between(gravity[None], current[None])[0]

@@ -117,3 +117,44 @@ def consistency_figure(report, path: str | Path) -> Path:
     bars.legend(fontsize=8, loc="lower left")
     fig.suptitle(f"{clip.name or report.source.stem}: {clip.num_frames} frames at {fps:g} fps")
     return _save(fig, path)
+
+
+def training_curves(history: list[dict], path: str | Path) -> Path:
+    """Training losses per step (smoothed over 50 steps), validation losses, and the validation
+    PCCs / joint RMSE of clips decoded end to end, against the step."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    steps = np.array([h["step"] for h in history])
+    for key, colour in (("inst", "C0"), ("rot", "C1"), ("traj", "C2")):
+        values = np.array([h[key] for h in history])
+        width = min(50, len(values))
+        smooth = np.convolve(values, np.ones(width) / width, mode="valid") if width else values
+        axes[0].plot(steps[width - 1:], smooth, color=colour, label=f"train L_{key}")
+        val = [(h["step"], h[f"val_{key}"]) for h in history if f"val_{key}" in h]
+        if val:
+            axes[0].plot(*zip(*val), "o--", color=colour, label=f"validation L_{key}")
+    axes[0].set_yscale("log")
+    axes[0].set_xlabel("step")
+    axes[0].set_title("losses")
+    axes[0].legend(fontsize=7)
+    for key, label in (("model/root_speed_pcc", "root-speed PCC"), ("model/activity_pcc", "activity PCC")):
+        val = [(h["step"], h[key]) for h in history if key in h]
+        if val:
+            axes[1].plot(*zip(*val), "o-", label=f"model {label}")
+    for key, label in (("teacher/root_speed_pcc", "root-speed PCC"), ("teacher/activity_pcc", "activity PCC")):
+        last = next((h for h in reversed(history) if any(k.startswith(key + "/") for k in h)), None)
+        if last:
+            axes[1].axhline(float(np.nanmedian([v for k, v in last.items() if k.startswith(key + "/")])),
+                            linestyle=":", color="grey")
+            axes[1].text(steps[-1], float(np.nanmedian([v for k, v in last.items() if k.startswith(key + "/")])),
+                         f"teacher {label}", fontsize=7, ha="right", va="bottom")
+    axes[1].set_xlabel("step")
+    axes[1].set_title("validation clips, median over robots")
+    axes[1].legend(fontsize=7)
+    val = [(h["step"], h["model/joint_rmse_rad"]) for h in history if "model/joint_rmse_rad" in h]
+    if val:
+        axes[2].plot(*zip(*val), "o-", color="C3")
+    axes[2].set_xlabel("step")
+    axes[2].set_title("joint RMSE vs teacher (rad), median over robots")
+    fig.tight_layout()
+    return _save(fig, path)
