@@ -116,9 +116,9 @@ class DatasetQualityReport:
 
 def score_dataset(folder: str | Path, robots: list[str] | None = None, self_collision: bool = False,
                   progress=None) -> DatasetQualityReport:
-    """Score every clip of a built dataset (``adamorph.model.dataset``) like ``score_file``;
+    """Score every clip of a built dataset (``adamorph.dataset``) like ``score_file``;
     ``progress(done, total)`` after each clip."""
-    from adamorph.model.dataset import check_registry, read_index  # noqa: PLC0415
+    from adamorph.dataset.format import check_registry, read_index  # noqa: PLC0415
 
     folder = Path(folder)
     # Rescoring reads the robot files (tracked points, ranges): with other files than the labels

@@ -45,7 +45,7 @@ def build(inputs: tuple[Path, ...], output: Path, robot_names: tuple[str, ...], 
       adamorph dataset build examples/data -o out/dataset --robots unitree_g1,booster_t1
       adamorph dataset build ~/bandai/data -o ~/datasets/bandai --robots all     # 408k frames: ~18 min on 2 cores
     """
-    from adamorph.model.dataset import build_dataset, find_sources  # noqa: PLC0415 - heavy imports after --help
+    from adamorph.dataset.build import build_dataset, find_sources  # noqa: PLC0415 - heavy imports after --help
     from adamorph.motion.load import MAX_OUTPUT_FPS, LoadOptions  # noqa: PLC0415
     from adamorph.teacher.batch import resolve_robot_names  # noqa: PLC0415
     from adamorph.teacher.solver import TeacherConfig  # noqa: PLC0415
@@ -103,7 +103,7 @@ def info(folder: Path) -> None:
     Example:
       adamorph dataset info out/dataset
     """
-    from adamorph.model.dataset import read_index, read_settings  # noqa: PLC0415
+    from adamorph.dataset.format import read_index, read_settings  # noqa: PLC0415
     from adamorph.robots.registry import registry_hash  # noqa: PLC0415
 
     if not folder.is_dir():

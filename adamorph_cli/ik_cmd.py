@@ -43,7 +43,8 @@ def ik(source: Path, robot_names: tuple[str, ...], output: Path | None, h5_path:
     """
     from adamorph.io.atomic import refuse_overwriting_inputs  # noqa: PLC0415 - heavy imports after --help
     from adamorph.io.hdf5 import write_robot_h5  # noqa: PLC0415
-    from adamorph.label import load_human, metrics_table, output_attributes  # noqa: PLC0415
+    from adamorph.dataset.build import metrics_table, output_attributes  # noqa: PLC0415
+    from adamorph.motion.load import load_human  # noqa: PLC0415
     from adamorph.motion.load import LoadOptions  # noqa: PLC0415
     from adamorph.teacher.batch import resolve_robot_names, run_teacher  # noqa: PLC0415
     from adamorph.teacher.solver import SELF_COLLISION_WEIGHT, TeacherConfig  # noqa: PLC0415

@@ -46,7 +46,7 @@ def metrics(files: tuple[Path, ...], robot_names: tuple[str, ...], human_path: P
       adamorph metrics out/dataset --plot out/dataset_pcc.png --no-self-collision
     """
     from adamorph.io.atomic import atomic_output, refuse_overwriting_inputs  # noqa: PLC0415 - heavy imports after --help
-    from adamorph.label import load_human  # noqa: PLC0415
+    from adamorph.motion.load import load_human  # noqa: PLC0415
     from adamorph.motion.load import LoadOptions  # noqa: PLC0415
     from adamorph.quality import DatasetQualityReport, reports_json, score_dataset, score_file, summary_row  # noqa: PLC0415
 

@@ -105,7 +105,7 @@ def calibrate(names: tuple[str, ...], clips: tuple[Path, ...], rounds: int, dry_
       adamorph robots calibrate my_humanoid
       adamorph robots calibrate all --clip out/bandai_walk_normal.mcap --rounds 4
     """
-    from adamorph.label import load_human  # noqa: PLC0415
+    from adamorph.motion.load import load_human  # noqa: PLC0415
     from adamorph.robots.registry import default_robots_dir, get_robot  # noqa: PLC0415
     from adamorph.teacher.batch import resolve_robot_names  # noqa: PLC0415
     from adamorph.teacher.calibrate import calibrate_points, write_points  # noqa: PLC0415

@@ -1,4 +1,4 @@
-"""Fast windowed access to a built dataset (``adamorph.model.dataset``) for training.
+"""Fast windowed access to a built dataset (``adamorph.dataset``) for training.
 
 ``TrainingSet.load(folder)`` reads every clip once and keeps, per field, one array with all
 clips end to end (float32):
@@ -25,7 +25,7 @@ import h5py
 import numpy as np
 
 from adamorph import geometry as geo
-from adamorph.model.dataset import DatasetError, check_registry, read_index
+from adamorph.dataset.format import DatasetError, check_registry, read_index
 from adamorph.motion.features import compute_features, projected_gravity, root_velocities
 
 

@@ -139,3 +139,12 @@ def find_motion_files(inputs: list[Path], suffixes: tuple[str, ...] = MOTION_SUF
         else:
             found.append(item)
     return found
+
+
+def load_human(path: Path, options: LoadOptions = LoadOptions()) -> HumanClip:
+    """A HumanClip from an MCAP written by ``convert`` or straight from a BVH / npz file."""
+    if path.suffix.lower() == ".mcap":
+        from adamorph.io.mcap_human import read_human_mcap  # noqa: PLC0415
+
+        return read_human_mcap(path)[0]
+    return load_motion(path, options)

@@ -1,12 +1,22 @@
-"""Robots: registry of robot files, model loading, batched kinematics (NumPy/torch), Jacobians."""
+"""Robots: registry of robot files, model loading, batched kinematics (NumPy/torch), Jacobians.
 
-from adamorph.robots.kinematics import FKResult, forward_kinematics, forward_kinematics_full, jacobians
-from adamorph.robots.registry import get_robot, load_registry, load_robot_file, registry_hash
-from adamorph.robots.robot import Robot
-from adamorph.robots.spec import RobotSpec, RobotSpecError
-from adamorph.robots.starter import write_starter_robot_file
+Names are imported on first use (PEP 562), so ``import adamorph.robots.trajectory`` or
+``adamorph.robots.kinematics_torch`` does not load MuJoCo (the model package relies on that).
+"""
 
-__all__ = [
-    "FKResult", "Robot", "RobotSpec", "RobotSpecError", "forward_kinematics", "forward_kinematics_full",
-    "get_robot", "jacobians", "load_registry", "load_robot_file", "registry_hash", "write_starter_robot_file",
-]  # fmt: skip
+from importlib import import_module
+
+_HOME = {
+    "FKResult": "kinematics", "forward_kinematics": "kinematics", "forward_kinematics_full": "kinematics",
+    "jacobians": "kinematics", "get_robot": "registry", "load_registry": "registry",
+    "load_robot_file": "registry", "registry_hash": "registry", "Robot": "robot", "RobotSpec": "spec",
+    "RobotSpecError": "spec", "write_starter_robot_file": "starter",
+}
+
+__all__ = sorted(_HOME)
+
+
+def __getattr__(name: str):
+    if name in _HOME:
+        return getattr(import_module(f"adamorph.robots.{_HOME[name]}"), name)
+    raise AttributeError(f"module 'adamorph.robots' has no attribute {name!r}")

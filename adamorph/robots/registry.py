@@ -11,9 +11,12 @@ import hashlib
 import os
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from adamorph.robots.robot import Robot, build_robot
 from adamorph.robots.spec import RobotSpec, RobotSpecError, parse_robot_file
+
+if TYPE_CHECKING:
+    from adamorph.robots.robot import Robot
 
 ROBOTS_DIR_ENV = "ADAMORPH_ROBOTS_DIR"
 
@@ -35,6 +38,8 @@ def load_registry(robots_dir: Path | None = None) -> dict[str, RobotSpec]:
 
 @lru_cache(maxsize=None)
 def _cached_robot(path: Path, mtime_ns: int) -> Robot:
+    from adamorph.robots.robot import build_robot  # noqa: PLC0415 - MuJoCo only when a model is compiled
+
     return build_robot(parse_robot_file(path))
 
 
@@ -49,6 +54,8 @@ def get_robot(name: str, robots_dir: Path | None = None) -> Robot:
 
 def load_robot_file(path: Path) -> Robot:
     """Load and check a robot file outside the registry (e.g. a freshly written starter)."""
+    from adamorph.robots.robot import build_robot  # noqa: PLC0415
+
     return build_robot(parse_robot_file(Path(path)))
 
 

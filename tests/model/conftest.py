@@ -22,7 +22,7 @@ def short_copy(source: Path, folder: Path, frames: int) -> Path:
 
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory) -> Path:
-    from adamorph.model.dataset import build_dataset
+    from adamorph.dataset.build import build_dataset
 
     sources = tmp_path_factory.mktemp("tiny_sources")
     clips = [short_copy(s, sources, n) for s, n in ((WALK_NORMAL, 90), (RUN, 60), (WAVE, 70), (BYE, 50))]

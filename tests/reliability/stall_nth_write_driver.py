@@ -18,7 +18,7 @@ from pathlib import Path
 def main() -> None:
     marker, stall_at, args = Path(sys.argv[1]), int(sys.argv[2]), sys.argv[3:]
     from adamorph.io import atomic, hdf5
-    from adamorph.model import dataset
+    from adamorph.dataset import build as dataset
 
     real = atomic.atomic_output
     calls = {"n": 0}

@@ -11,7 +11,8 @@ import pytest
 
 from adamorph import geometry as geo
 from adamorph.model.data import TrainingSet, robot_targets
-from adamorph.model.dataset import DatasetError, build_dataset, clip_ids, read_index
+from adamorph.dataset.build import build_dataset, clip_ids
+from adamorph.dataset.format import DatasetError, read_index
 from adamorph.motion.features import compute_features
 from adamorph.motion.load import LoadOptions, load_motion
 from adamorph.teacher.solver import TeacherConfig
@@ -161,7 +162,7 @@ def test_unexpected_errors_fail_one_clip_not_the_run(sources, tmp_path, monkeypa
 
 
 def test_find_sources_includes_mcap(tmp_path) -> None:
-    from adamorph.model.dataset import find_sources
+    from adamorph.dataset.build import find_sources
 
     (tmp_path / "a").mkdir()
     for name in ("a/x.bvh", "a/y.mcap", "a/z.npz", "a/notes.txt"):

@@ -1,15 +1,4 @@
-"""The training set on disk: a corpus of human clips, each labelled by the teacher for every robot.
-
-    DATASET/
-      dataset.json     what the labels depend on: format + format_version, the robot registry
-                       hash, the robots, the frame rate, the load options and the teacher
-                       configuration, and their hash ("settings_hash"); written when the first
-                       build starts, checked by every later build and by every reader
-      clips/<id>.h5    one clip in the robot HDF5 layout (``adamorph.io.hdf5``): the human pose
-                       and /robots/<name>/root_pos, root_quat_wxyz, dof_pos, keypoint_error_m;
-                       root attributes source_file, source_sha256, settings_hash, metrics_json
-      index.json       the finished clips (id, source, frames) and the failed sources with their
-                       errors; rewritten at the end of every build
+"""Label a motion corpus with the teacher into a dataset folder (layout: ``dataset.format``).
 
 Resumable by construction: a clip file appears only by atomic rename, complete, so after a
 crash or ``kill -9`` at any moment the next build keeps every clip whose file carries the
@@ -33,42 +22,15 @@ from pathlib import Path
 
 import h5py
 
-from adamorph import __version__
+from adamorph.dataset.format import (
+    CLIPS_DIR, FORMAT, FORMAT_VERSION, INDEX_FILE, SETTINGS_FILE, DatasetError, DatasetSettings, _differences,
+    read_settings,
+)
 from adamorph.errors import InputError, describe_os_error
 from adamorph.io.atomic import WorkerPool, atomic_output
 from adamorph.motion.load import LoadOptions, find_motion_files
 
-FORMAT = "adamorph-dataset"
-FORMAT_VERSION = 1
-SETTINGS_FILE = "dataset.json"
-INDEX_FILE = "index.json"
-CLIPS_DIR = "clips"
 _TEMP_FILE = re.compile(r"^\..+\.[0-9a-f]{12}\.tmp")  # adamorph.io.atomic's temp names
-
-
-class DatasetError(InputError):
-    """A dataset folder cannot be built into or read."""
-
-
-@dataclass(frozen=True)
-class DatasetSettings:
-    """Everything the labels depend on; two builds with equal settings give equal files."""
-
-    registry_hash: str
-    robots: tuple[str, ...]
-    fps: float
-    load_options: dict
-    teacher_config: dict
-    format_version: int = FORMAT_VERSION
-
-    @property
-    def settings_hash(self) -> str:
-        text = json.dumps(dataclasses.asdict(self), sort_keys=True, default=list)
-        return hashlib.sha256(text.encode()).hexdigest()
-
-    def to_json(self) -> dict:
-        return {"format": FORMAT, **dataclasses.asdict(self), "robots": list(self.robots),
-                "settings_hash": self.settings_hash, "tool": f"adamorph {__version__}"}
 
 
 def make_settings(robots: list[str], options: LoadOptions, config) -> DatasetSettings:
@@ -76,35 +38,6 @@ def make_settings(robots: list[str], options: LoadOptions, config) -> DatasetSet
 
     return DatasetSettings(registry_hash=registry_hash(), robots=tuple(robots), fps=float(options.fps),
                            load_options=dataclasses.asdict(options), teacher_config=dataclasses.asdict(config))
-
-
-def _read_json(path: Path, what: str, when_missing: str):
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise DatasetError(when_missing) from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise DatasetError(f"{path}: unreadable dataset {what} ({exc})") from None
-
-
-def read_settings(folder: Path) -> dict:
-    """dataset.json of ``folder``, format-checked."""
-    path = Path(folder) / SETTINGS_FILE
-    stored = _read_json(path, "settings", f"{folder}: not an adamorph dataset (no {SETTINGS_FILE}; build one "
-                                          f"with `adamorph dataset build`)")
-    if not isinstance(stored, dict) or stored.get("format") != FORMAT:
-        raise DatasetError(f"{path}: not an adamorph dataset settings file")
-    version = stored.get("format_version")
-    if version != FORMAT_VERSION:
-        raise DatasetError(f"{path}: dataset format version {version}, this adamorph reads {FORMAT_VERSION} "
-                           f"(rebuild the dataset with this version)")
-    return stored
-
-
-def _differences(stored: dict, wanted: DatasetSettings) -> list[str]:
-    now = wanted.to_json()
-    return [key for key in ("registry_hash", "robots", "fps", "load_options", "teacher_config")
-            if json.dumps(stored.get(key), sort_keys=True) != json.dumps(now[key], sort_keys=True)]
 
 
 def _check_or_write_settings(folder: Path, settings: DatasetSettings) -> None:
@@ -193,7 +126,7 @@ class _Task:
 def _label(task: _Task) -> tuple[str, Path, int | None, str]:
     """Label one clip for every robot and write its file; (id, source, frames, error)."""
     from adamorph.io.hdf5 import write_robot_h5  # noqa: PLC0415 - worker-side imports
-    from adamorph.label import load_human  # noqa: PLC0415
+    from adamorph.motion.load import load_human  # noqa: PLC0415
     from adamorph.metrics import evaluate  # noqa: PLC0415
     from adamorph.robots.registry import get_robot  # noqa: PLC0415
     from adamorph.teacher.solver import TeacherSolver  # noqa: PLC0415
@@ -224,6 +157,27 @@ def _label(task: _Task) -> tuple[str, Path, int | None, str]:
             raise
         return task.clip_id, task.source, None, (f"{task.source}: internal error ({type(exc).__name__}: {exc}); "
                                                  f"please report it (--debug shows the traceback)")
+
+
+def metrics_table(clip, results: dict) -> dict[str, dict[str, float]]:
+    """Per-robot metrics of teacher results (``teacher.batch.TeacherResult``), with their speed."""
+    from adamorph.metrics import evaluate  # noqa: PLC0415
+    from adamorph.robots.registry import get_robot  # noqa: PLC0415
+
+    table = {}
+    for name, result in results.items():
+        row = evaluate(clip, get_robot(name), result.trajectory, result.targets.planted_points())
+        row["robot_frames_per_s"] = clip.num_frames / result.seconds if result.seconds > 0 else float("nan")
+        table[name] = row
+    return table
+
+
+def output_attributes(source: Path, table: dict[str, dict[str, float]], producer: str = "teacher") -> dict[str, str]:
+    """Root attributes of a labelled output file (HDF5 / MCAP metadata)."""
+    from adamorph.robots.registry import registry_hash  # noqa: PLC0415
+
+    return {"source_file": str(source), "producer": producer, "registry_hash": registry_hash(),
+            "metrics_json": json.dumps(table)}
 
 
 def _remove_stale_temp_files(*folders: Path) -> None:
@@ -322,26 +276,3 @@ def _write_index(folder: Path, report: BuildReport, sources: list[Path]) -> None
         stream.write(json.dumps(index, indent=2).encode())
 
 
-def read_index(folder: Path) -> dict:
-    """index.json of a built dataset, after checking dataset.json against this registry."""
-    folder = Path(folder)
-    read_settings(folder)
-    path = folder / INDEX_FILE
-    index = _read_json(path, "index", f"{folder}: no {INDEX_FILE}: the build has not finished yet (run it "
-                                      f"again to resume)")
-    if not isinstance(index, dict) or not isinstance(index.get("clips"), list):
-        raise DatasetError(f"{path}: not an adamorph dataset index")
-    return index
-
-
-def check_registry(folder: Path) -> dict:
-    """dataset.json, refusing a dataset whose robot files differ from the registry in use
-    (its joint names, maps or scales may no longer match the labels)."""
-    from adamorph.robots.registry import registry_hash  # noqa: PLC0415
-
-    stored = read_settings(folder)
-    if stored.get("registry_hash") != registry_hash():
-        raise DatasetError(f"{Path(folder) / SETTINGS_FILE}: labelled with another robot registry "
-                           f"(hash {str(stored.get('registry_hash'))[:12]}, now {registry_hash()[:12]}); "
-                           f"rebuild the dataset, or set ADAMORPH_ROBOTS_DIR to the robot files it was built with")
-    return stored
