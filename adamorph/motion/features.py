@@ -75,14 +75,10 @@ def compute_features(root_position: np.ndarray, root_rotation: np.ndarray,
 
 
 def dead_reckon(linear_velocity: np.ndarray, angular_velocity: np.ndarray, fps: float,
-                start_position: np.ndarray, start_rotation: np.ndarray,
-                gravity: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                start_position: np.ndarray, start_rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Integrate base-frame velocities into a world trajectory (positions (T,3), rotations (T,3,3)).
 
     A sequential scan: each step depends on the previous orientation, so only time is looped.
-    With ``gravity`` (T, 3), a projected gravity per frame (e.g. a model's prediction), every
-    integrated orientation is tilted by the smallest rotation that makes its own projected
-    gravity match: roll and pitch then follow ``gravity`` and cannot drift; yaw is integrated.
     """
     num_frames = linear_velocity.shape[0]
     dt = 1.0 / fps
@@ -91,19 +87,64 @@ def dead_reckon(linear_velocity: np.ndarray, angular_velocity: np.ndarray, fps: 
     position = np.empty((num_frames, 3))
     rotation[0] = start_rotation
     position[0] = start_position
-    if gravity is not None:
-        gravity = gravity / np.maximum(np.linalg.norm(gravity, axis=-1, keepdims=True), 1e-9)
-        rotation[0] = _hold_gravity(rotation[0], gravity[0])
     for t in range(1, num_frames):
         rotation[t] = geo.orthonormalize(rotation[t - 1] @ steps[t])
-        if gravity is not None:
-            rotation[t] = _hold_gravity(rotation[t], gravity[t])
         position[t] = position[t - 1] + rotation[t] @ linear_velocity[t] * dt
     return position, rotation
 
 
-def _hold_gravity(rotation: np.ndarray, gravity: np.ndarray) -> np.ndarray:
-    """R C, with C the smallest body-frame rotation taking ``gravity`` onto R's own projected
-    gravity R^T [0, 0, -1], so that (R C)^T [0, 0, -1] = ``gravity``."""
-    current = rotation.T @ GRAVITY_WORLD
-    return rotation @ geo.rotation_between(gravity[None], current[None])[0]
+# Dead reckoning with a predicted gravity (the model's output): an orientation whose projected
+# gravity is g factors uniquely as R = Yaw(psi) Tilt(g), Tilt(g) the smallest rotation taking g
+# onto the world's down. Roll and pitch then come from g every frame and cannot drift; only the
+# heading psi is integrated, psi_t = psi_{t-1} + yaw(Tilt_{t-1} exp(w_t dt) Tilt_t^T), which
+# depends on predictions alone, so the whole scan is a cumulative sum (no per-frame loop).
+
+def tilt_of_gravity(gravity: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) Tilt(g): the smallest rotation with Tilt g = [0, 0, -1] (so Tilt^T down = g)."""
+    gravity = np.asarray(gravity, dtype=np.float64)
+    flat = gravity.reshape(-1, 3)
+    return geo.rotation_between(flat, np.broadcast_to(GRAVITY_WORLD, flat.shape)).reshape(gravity.shape + (3,))
+
+
+def yaw_matrix(heading: np.ndarray) -> np.ndarray:
+    c, s = np.cos(heading), np.sin(heading)
+    out = np.zeros(np.shape(heading) + (3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1], out[..., 2, 2] = c, -s, s, c, 1.0
+    return out
+
+
+def _yaw_angle(mats: np.ndarray) -> np.ndarray:
+    """Angle of the rotation about z nearest to each matrix."""
+    return np.arctan2(mats[..., 1, 0] - mats[..., 0, 1], mats[..., 0, 0] + mats[..., 1, 1])
+
+
+def heading_of(rotation: np.ndarray, gravity: np.ndarray | None = None) -> np.ndarray:
+    """psi with R ~ Yaw(psi) Tilt(g), g = R^T down unless given."""
+    rotation = np.asarray(rotation, dtype=np.float64)
+    if gravity is None:
+        gravity = np.einsum("...ji,j->...i", rotation, GRAVITY_WORLD)
+    return _yaw_angle(rotation @ np.swapaxes(tilt_of_gravity(gravity), -1, -2))
+
+
+def heading_increments(previous_tilt: np.ndarray, angular_velocity: np.ndarray, tilt: np.ndarray,
+                       fps: float) -> np.ndarray:
+    """yaw(Tilt_{t-1} exp(w_t / fps) Tilt_t^T) for aligned stacks (..., 3, 3), (..., 3), (..., 3, 3)."""
+    step = geo.so3_exp(np.asarray(angular_velocity, dtype=np.float64) / fps)
+    return _yaw_angle(previous_tilt @ step @ np.swapaxes(tilt, -1, -2))
+
+
+def dead_reckon_with_gravity(linear_velocity: np.ndarray, angular_velocity: np.ndarray, gravity: np.ndarray,
+                             fps: float, start_position: np.ndarray, start_heading: float
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (T, 3) and rotations (T, 3, 3) from base-frame v, w and a projected gravity per
+    frame (see above); frame 0 is (start_position, Yaw(start_heading) Tilt(g_0))."""
+    tilt = tilt_of_gravity(gravity)
+    heading = np.empty(len(tilt))
+    heading[0] = start_heading
+    if len(tilt) > 1:
+        heading[1:] = start_heading + np.cumsum(heading_increments(tilt[:-1], angular_velocity[1:], tilt[1:], fps))
+    rotation = yaw_matrix(heading) @ tilt
+    steps = np.einsum("tij,tj->ti", rotation, linear_velocity) / fps
+    steps[0] = 0.0
+    position = np.asarray(start_position, dtype=np.float64) + np.cumsum(steps, axis=0)
+    return position, rotation

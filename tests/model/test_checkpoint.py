@@ -9,23 +9,16 @@ import pytest
 import torch
 
 from adamorph.model.checkpoint import CheckpointError, check_robots, export_checkpoint, load_checkpoint
-from adamorph.model.data import TrainingSet
 from adamorph.model.infer import decode, human_features, retarget_clip
-from adamorph.model.network import load_config
-from adamorph.model.train import Trainer, load_train_config
 from adamorph.robots.registry import get_robot
-from tests.model.conftest import MODEL_ROBOTS
+from tests.conftest import MODEL_ROBOTS
 
 TINY = Path(__file__).with_name("tiny.toml")
 
 
 @pytest.fixture(scope="module")
-def trained(tiny_dataset, tmp_path_factory) -> Path:
-    data = TrainingSet.load(tiny_dataset)
-    run = tmp_path_factory.mktemp("run")
-    trainer = Trainer(data, run, load_config(str(TINY)), load_train_config(str(TINY)))
-    trainer.run()
-    return trainer.export()
+def trained(tiny_checkpoint) -> Path:
+    return tiny_checkpoint
 
 
 def test_round_trip_gives_the_same_outputs(trained, walk_clip) -> None:
