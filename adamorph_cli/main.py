@@ -47,7 +47,8 @@ def cli(ctx: click.Context, debug: bool) -> None:
 
 def _register() -> None:
     from adamorph_cli import (  # noqa: PLC0415 - avoid import cycles
-        convert_cmd, dataset_cmd, ik_cmd, info_cmd, metrics_cmd, prompts_cmd, render_cmd, retarget_cmd, robots_cmd, train_cmd, view_cmd,
+        adapt_cmd, convert_cmd, dataset_cmd, ik_cmd, info_cmd, metrics_cmd, prompts_cmd, render_cmd, retarget_cmd,
+        robots_cmd, train_cmd, view_cmd,
     )
 
     cli.add_command(convert_cmd.convert)
@@ -61,6 +62,7 @@ def _register() -> None:
     cli.add_command(train_cmd.train)
     cli.add_command(retarget_cmd.retarget)
     cli.add_command(prompts_cmd.prompts)
+    cli.add_command(adapt_cmd.adapt)
 
 
 _register()

@@ -159,7 +159,9 @@ class Trainer:
 
     def __init__(self, data: TrainingSet, run_dir: str | Path, model_config: ModelConfig | str = "small",
                  train_config: TrainConfig | None = None, registry_hash: str = "",
-                 dataset_settings_hash: str = "") -> None:
+                 dataset_settings_hash: str = "", base=None, replace_robots: bool = False) -> None:
+        """``base`` (a ``checkpoint.Checkpoint``): adapt it instead, training only the prompt
+        banks and heads of ``data``'s robots on all of ``data``'s clips (``model.adapt``)."""
         self.data = data
         self.run_dir = Path(run_dir)
         self.rank, self.world = _rank_world()
@@ -167,21 +169,37 @@ class Trainer:
         tcfg = train_config or (load_train_config(model_config) if isinstance(model_config, str) else TrainConfig())
         if tcfg.batch % self.world:
             raise ValueError(f"batch {tcfg.batch} does not split evenly over {self.world} processes")
-        cfg = replace(cfg, betas_dim=int(data.betas.shape[1]))
-        train_clips, val_clips = split_clips(data.clip_ids, tcfg.validation_fraction, tcfg.seed)
+        cfg = base.model.cfg if base is not None else replace(cfg, betas_dim=int(data.betas.shape[1]))
+        if base is None:
+            train_clips, val_clips = split_clips(data.clip_ids, tcfg.validation_fraction, tcfg.seed)
+        else:  # the clips were chosen from the base's training split already
+            train_clips, val_clips = list(range(len(data.clip_ids))), []
         self.train_clips, self.val_clips = train_clips, val_clips
         self.stats = FeatureStatistics.of(data, train_clips)
-        self.standardizer = Standardizer(self.stats)
         priors = start_priors(data, train_clips)
         robots = {r: {"joint_names": list(data.joint_names[r]), "joint_range": data.joint_ranges[r].tolist(),
                       "start_prior": priors[r]} for r in data.robots}
-        self.info = RunInfo(model=cfg, train=tcfg, dataset=str(data.folder), dataset_settings_hash=dataset_settings_hash,
-                            registry_hash=registry_hash, robots=robots,
-                            split={"train": [data.clip_ids[c] for c in train_clips],
-                                   "validation": [data.clip_ids[c] for c in val_clips]})
+        split = {"train": [data.clip_ids[c] for c in train_clips], "validation": [data.clip_ids[c] for c in val_clips]}
+        dofs = {r: data.y[r].shape[1] - 9 for r in data.robots}
         torch.manual_seed(tcfg.seed)  # same initial weights on every rank
-        self.model = AdaMorph(cfg, {r: data.y[r].shape[1] - 9 for r in data.robots})
-        self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
+        if base is None:
+            self.model = AdaMorph(cfg, dofs)
+            parameters = list(self.model.parameters())
+        else:
+            from adamorph.model.adapt import extend_model, trainable_parameters  # noqa: PLC0415
+
+            self.stats = FeatureStatistics(base.stats.x_mean, base.stats.x_std,  # the shared input space stays
+                                           {**base.stats.y_mean, **self.stats.y_mean},
+                                           {**base.stats.y_std, **self.stats.y_std})
+            robots = {**{r: v for r, v in base.meta["robots"].items() if r not in robots}, **robots}
+            split = {**base.meta["split"], **{f"adaptation/{r}": split["train"] for r in data.robots}}
+            registry_hash = registry_hash or base.meta.get("registry_hash", "")
+            self.model = extend_model(base.model, dofs, replace=replace_robots)
+            parameters = trainable_parameters(self.model, list(dofs))
+        self.standardizer = Standardizer(self.stats)
+        self.info = RunInfo(model=cfg, train=tcfg, dataset=str(data.folder), dataset_settings_hash=dataset_settings_hash,
+                            registry_hash=registry_hash, robots=robots, split=split)
+        self.optimizer = torch.optim.AdamW(parameters, lr=tcfg.lr, weight_decay=tcfg.weight_decay)
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(
             self.optimizer, lambda s: lr_factor(s, tcfg.warmup, tcfg.steps))
         self.sampler = WindowSampler(data, train_clips, tcfg.window, seed=tcfg.seed)
