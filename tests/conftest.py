@@ -61,3 +61,23 @@ def tiny_checkpoint(tiny_dataset, tmp_path_factory) -> Path:
                       load_config(str(TINY_CONFIG)), load_train_config(str(TINY_CONFIG)))
     trainer.run()
     return trainer.export()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _model_cache_dir():
+    """A temporary compiled-model cache for the whole run (adamorph/robots/model_cache.py), so
+    tests never read or fill the user's cache; kept when ADAMORPH_CACHE_DIR is already set."""
+    import os
+    import shutil
+    import tempfile
+
+    if os.environ.get("ADAMORPH_CACHE_DIR"):
+        yield
+        return
+    folder = tempfile.mkdtemp(prefix="adamorph-test-cache-")
+    os.environ["ADAMORPH_CACHE_DIR"] = folder
+    try:
+        yield
+    finally:
+        os.environ.pop("ADAMORPH_CACHE_DIR", None)
+        shutil.rmtree(folder, ignore_errors=True)

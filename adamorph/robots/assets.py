@@ -1,4 +1,4 @@
-"""Find a robot description inside an installed wheel and compile it into a ``mujoco.MjModel``.
+"""Find a robot description among the unpacked asset files and compile it into a ``mujoco.MjModel``.
 
 MJCF files are compiled as they are. URDF files are edited in memory only (the installed package is
 never touched): ``package://`` and relative mesh paths become absolute, a ``<mujoco>`` extension
@@ -11,6 +11,9 @@ from __future__ import annotations
 from adamorph.errors import InputError
 
 import importlib
+import os
+import re
+import sys
 import xml.etree.ElementTree as ET
 from importlib.metadata import PackageNotFoundError, distribution
 from pathlib import Path
@@ -22,20 +25,42 @@ class AssetError(InputError):
     """The asset package or file is missing or does not compile."""
 
 
-def locate_asset(package: str, relative_path: str) -> Path:
-    """Absolute path of ``relative_path`` inside the installed distribution ``package``.
+ASSETS_DIR_ENV = "ADAMORPH_ASSETS_DIR"
+_INSTALL_HINT = "run ./install.sh, or scripts/install_assets.py on the downloaded archives (see robots/README.md)"
 
-    Paths are relative to the distribution's install root (site-packages), which also covers
-    wheels that install data outside an importable module (e.g. ``cmeel.prefix/...``).
+
+def assets_dir() -> Path:
+    """Where scripts/install_assets.py unpacks the asset wheels: ``$ADAMORPH_ASSETS_DIR`` or
+    ``<sys.prefix>/share/adamorph/assets``."""
+    env = os.environ.get(ASSETS_DIR_ENV)
+    return Path(env) if env else Path(sys.prefix) / "share" / "adamorph" / "assets"
+
+
+def locate_asset(package: str, relative_path: str) -> Path:
+    """Absolute path of ``relative_path`` inside the asset distribution ``package``.
+
+    Paths are relative to the distribution's install root (site-packages for a wheel, which
+    also covers data outside an importable module, e.g. ``cmeel.prefix/...``). The unpacked
+    copy in ``assets_dir()/<package>`` comes first; a pip-installed distribution of that name
+    (an older venv) is the fallback.
     """
+    folder = assets_dir() / re.sub(r"[-_.]+", "-", package).lower()
+    path = folder / relative_path
+    if path.is_file():
+        return path
     try:
         dist = distribution(package)
-    except PackageNotFoundError as exc:
-        raise AssetError(f"asset package '{package}' is not installed (see robots/README.md)") from exc
-    path = Path(str(dist.locate_file(relative_path)))
-    if not path.is_file():
-        raise AssetError(f"'{relative_path}' not found in package '{package}' ({path})")
-    return path
+    except PackageNotFoundError:
+        dist = None
+    if dist is not None:
+        installed = Path(str(dist.locate_file(relative_path)))
+        if installed.is_file():
+            return installed
+    if folder.is_dir() or dist is not None:
+        where = path if folder.is_dir() else installed
+        raise AssetError(f"'{relative_path}' not found in asset package '{package}' ({where}): "
+                         f"wrong version? {_INSTALL_HINT}")
+    raise AssetError(f"asset package '{package}' is not installed (no {folder}): {_INSTALL_HINT}")
 
 
 def _one_line(exc: BaseException) -> str:

@@ -9,9 +9,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from adamorph.robots.assets import AssetError, compile_model, fetch_network_model, locate_asset
+from adamorph.robots.assets import AssetError, fetch_network_model, locate_asset
 from adamorph.robots.kinematics import FKResult, forward_kinematics_full, jacobians
 from adamorph.robots.measure import standing_height
+from adamorph.robots.model_cache import cached_compile
 from adamorph.robots.spec import NETWORK_SOURCES, RobotSpec
 from adamorph.robots.tree import KinematicsError, KinematicTree, tree_from_model
 
@@ -140,7 +141,8 @@ def build_robot(spec: RobotSpec) -> Robot:
     try:
         path, base = asset_path(spec)
         package_dirs = {k: base / v for k, v in spec.asset.package_dirs.items()}
-        model = compile_model(path, spec.asset.format, spec.root_body, package_dirs, spec.asset.add_free_joint)
+        model = cached_compile(path, spec.asset.format, spec.root_body, package_dirs, spec.asset.add_free_joint,
+                               robot_file=spec.source)
         tree = tree_from_model(model)
     except (AssetError, KinematicsError) as exc:
         raise spec.error(str(exc)) from exc
