@@ -66,7 +66,8 @@ class OffscreenRenderer:
         for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
             self.scene.flags[flag] = 0  # software GL: shadows cost 2-3x, reflections need a floor in the model
 
-    def render(self, data, camera, floor_xy: np.ndarray) -> np.ndarray:  # noqa: ANN001
+    def render(self, data, camera, floor_xy: np.ndarray, label: str = "") -> np.ndarray:  # noqa: ANN001
+        """The scene seen by ``camera``, with ``label`` (e.g. the robot's name) in the top-left corner."""
         import mujoco  # noqa: PLC0415
 
         self.gl.make_current()
@@ -74,6 +75,9 @@ class OffscreenRenderer:
         _add_floor(self.scene, floor_xy)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)
         mujoco.mjr_render(self.rect, self.scene, self.context)
+        if label:
+            mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_BIG.value, mujoco.mjtGridPos.mjGRID_TOPLEFT.value, self.rect,
+                               label, "", self.context)
         mujoco.mjr_readPixels(self.pixels, None, self.rect, self.context)
         return self.pixels[::-1]
 
@@ -114,7 +118,8 @@ def _camera(robot, traj, frame0_quat_wxyz: np.ndarray):  # noqa: ANN001, ANN202
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
     camera.trackbodyid = int(robot.tree.root_body)
-    camera.distance = 1.2 + 1.6 * float(robot.height)
+    # MuJoCo's 45 deg vertical field of view: at 1.45 heights away a robot fills ~3/4 of its tile.
+    camera.distance = 0.25 + 1.45 * float(robot.height)
     camera.elevation = -12.0
     forward = geo.quat_wxyz_to_matrix(frame0_quat_wxyz)[:, 0]  # root x axis ~ facing direction
     heading = math.degrees(math.atan2(forward[1], forward[0])) if np.hypot(forward[0], forward[1]) > 1e-6 else 0.0
@@ -204,7 +209,7 @@ def render_video(scene: Scene, robots: list[str], output: str | Path, width: int
                         mujoco.mj_camlight(cam.model, cam.data)
                         r, c = divmod(k, cols)
                         frame[r * height:(r + 1) * height, c * width:(c + 1) * width] = cam.renderer.render(
-                            cam.data, cam.camera, cam.traj.root_pos[t, :2])
+                            cam.data, cam.camera, cam.traj.root_pos[t, :2], cam.robot.name if len(cams) > 1 else "")
                     writer.send(np.ascontiguousarray(frame))
                     if png_every > 0 and t % png_every == 0:
                         stills.append(_save_png(output.with_name(f"{output.stem}_{t:05d}.png"), frame))
