@@ -73,6 +73,11 @@ def adapt_robot(robot: str, checkpoint: Checkpoint, output: Path, work: Path, co
                 on_step: Callable[[int, dict], None] | None = None) -> tuple[Path, Trainer]:
     """Label, train the new robot's prompt and head, write ``output``; returns it and the trainer."""
     model = get_robot(robot)  # a bad robot file is its own one-line error
+    from adamorph.retarget import resolve_model_robots  # noqa: PLC0415 - checks the kept robots' joints
+
+    kept = [r for r in checkpoint.robots if r != robot]
+    if kept:
+        resolve_model_robots(checkpoint, kept)
     if robot in checkpoint.robots and not replace_robot:
         raise InputError(f"{checkpoint.path}: already has robot {robot} (pass --replace to train it again)")
     if not resume and (work / "run" / "state.pt").exists():

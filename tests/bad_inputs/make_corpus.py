@@ -8,8 +8,9 @@ committed: the tests call ``make_corpus(tmp_path)``; to look at the files yourse
 
 which writes the files and ``manifest.json`` (name, file, kind, what the error must mention).
 
-Kinds: ``bvh``, ``npz``, ``mcap`` (inputs of convert / ik / info / view / render), ``h5``
-(robot files: view / render) and ``model`` (input of ``robots add``). ``expect`` is a case-insensitive fragment the one-line error must contain
+Kinds: ``bvh``, ``npz``, ``mcap`` (inputs of convert / ik / info / view / render; MCAP also of
+retarget), ``h5`` (robot files: view / render), ``model`` (input of ``robots add``) and ``ckpt``
+(model checkpoints: retarget / prompts / adapt). ``expect`` is a case-insensitive fragment the one-line error must contain
 (``None``: any clean error will do).
 """
 
@@ -452,6 +453,38 @@ def _model_cases() -> dict[str, tuple[bytes | str, str | None]]:
     }
 
 
+def _checkpoint_cases() -> dict[str, tuple]:
+    """Broken copies of the shipped checkpoint (inputs of retarget / prompts / adapt --checkpoint)."""
+    import json as _json
+
+    from adamorph.model.checkpoint import default_checkpoint_path
+
+    good = default_checkpoint_path().read_bytes()
+    header_len = int.from_bytes(good[:8], "little")
+    header = _json.loads(good[8:8 + header_len])
+    meta = _json.loads(header["__metadata__"]["adamorph"])
+
+    def with_meta(changed: dict) -> bytes:
+        new_header = dict(header, __metadata__={"adamorph": _json.dumps(changed)})
+        text = _json.dumps(new_header).encode()
+        text += b" " * (-len(text) % 8)
+        return len(text).to_bytes(8, "little") + text + good[8 + header_len:]
+
+    renamed = _json.loads(_json.dumps(meta))
+    renamed["robots"]["unitree_g1"]["joint_names"][0] = "renamed_joint"  # the robot the commands ask for
+    other_format = dict(meta, format_version=99)
+    return {
+        "ckpt_empty.safetensors": (b"", "not an adamorph checkpoint"),
+        "ckpt_truncated.safetensors": (good[: len(good) // 3], "truncated or damaged"),
+        "ckpt_header_only.safetensors": (good[: 8 + header_len], "truncated or damaged"),
+        "ckpt_garbage.safetensors": (bytes(random.Random(7).randrange(256) for _ in range(4096)), "not an adamorph"),
+        "ckpt_bvh_renamed.safetensors": (small_bvh_text(3).encode(), "not an adamorph"),
+        # prompts reads only the prompt banks: a joint renamed since training does not concern it
+        "ckpt_other_registry.safetensors": (with_meta(renamed), "another robot registry", ("prompts",)),
+        "ckpt_future_version.safetensors": (with_meta(other_format), "format version"),
+    }
+
+
 # view/render name the missing robot file (robots/no_such_robot.toml), not the h5 that asks for it
 NAMES_OTHER_FILE = {"h5_unknown_robot"}
 
@@ -463,7 +496,7 @@ def make_corpus(directory: str | Path) -> list[Case]:
     cases: list[Case] = []
     groups = [("bvh", ".bvh", _bvh_cases()), ("npz", ".npz", _npz_cases()),
               ("mcap", ".mcap", _mcap_cases(directory)), ("h5", ".h5", _h5_cases(directory)),
-              ("model", "", _model_cases())]
+              ("model", "", _model_cases()), ("ckpt", "", _checkpoint_cases())]
     for kind, suffix, group in groups:
         for name, (content, expect, *may_succeed) in group.items():
             file_name = name + suffix
@@ -483,7 +516,7 @@ def main(argv: list[str]) -> int:
     cases = make_corpus(out)
     (out / "manifest.json").write_text(json.dumps([asdict(c) for c in cases], indent=1))
     total = sum(p.stat().st_size for p in out.iterdir())
-    counts = {k: sum(c.kind == k for c in cases) for k in ("bvh", "npz", "mcap", "h5", "model")}
+    counts = {k: sum(c.kind == k for c in cases) for k in ("bvh", "npz", "mcap", "h5", "model", "ckpt")}
     print(f"wrote {len(cases)} cases ({counts}) to {out}, {total / 1e6:.2f} MB")
     return 0
 

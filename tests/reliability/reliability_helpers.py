@@ -113,9 +113,15 @@ def commands_for(case: make_corpus.Case, source: Path, out: Path) -> dict[str, l
     viz = {"view": ["view", source, "--save", out / "clip.rrd"],
            "metrics": ["metrics", source, "--no-self-collision", "--json", out / "metrics.json"],
            "render": ["render", source, "--robot", "all", "-o", out / "clip.mp4", "--width", "32", "--height", "32"]}
+    if case.kind == "ckpt":
+        walk = make_corpus.DATA / "bandai_walk_normal.bvh"
+        return {"retarget": ["retarget", walk, "--checkpoint", source, "--robots", robot, "--h5", out / "clip.h5"],
+                "prompts": ["prompts", "--checkpoint", source, "-o", out / "prompts"],
+                "adapt": ["adapt", "--robot", "robotis_op3", "--checkpoint", source, "-o", out / "new.safetensors"]}
     if case.kind == "mcap":
         return {
             "info": ["info", source],
+            "retarget": ["retarget", source, "--robots", robot, "--h5", out / "clip.h5"],
             "ik": ["ik", source, "--robots", robot, "--h5", out / "clip.h5", "--workers", "1"],
             "dataset": ["dataset", "build", source, "-o", out / "dataset", "--robots", robot, "--workers", "1"],
             **viz,
@@ -127,6 +133,7 @@ def commands_for(case: make_corpus.Case, source: Path, out: Path) -> dict[str, l
 
 def may_succeed(case: make_corpus.Case, command: str) -> bool:
     base = command.split("-")[0]
+    base = "ik" if base == "retarget" else base  # the same inputs, read by the same loader
     return "*" in case.may_succeed or base in case.may_succeed
 
 

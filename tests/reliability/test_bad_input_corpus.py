@@ -32,7 +32,7 @@ def check_success(command: str, out: Path) -> list[str]:
         elif command == "convert-dir":
             (written,) = (out / "converted").glob("*.mcap")
             read_human_mcap(written)
-        elif command == "ik":
+        elif command in ("ik", "retarget"):
             read_robot_h5(out / "clip.h5")
         elif command == "dataset":
             from adamorph.model.data import TrainingSet
@@ -62,7 +62,7 @@ def run_case(case, source: Path, command: str, args: list, out: Path) -> list[st
     return problems
 
 
-@pytest.mark.parametrize("kind", ["bvh", "npz", "mcap", "h5", "model"])
+@pytest.mark.parametrize("kind", ["bvh", "npz", "mcap", "h5", "model", "ckpt"])
 def test_corpus_gives_clean_errors(corpus, tmp_path, kind):
     directory, cases = corpus
     failures = []
@@ -81,7 +81,7 @@ def test_corpus_is_big_enough(corpus):
     kinds = Counter(c.kind for c in cases)
     assert len(cases) >= 40
     assert kinds["bvh"] >= 20 and kinds["npz"] >= 15 and kinds["mcap"] >= 10 and kinds["model"] >= 5
-    assert kinds["h5"] >= 5
+    assert kinds["h5"] >= 5 and kinds["ckpt"] >= 5
 
 
 def test_write_tally(request):
