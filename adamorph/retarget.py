@@ -194,7 +194,8 @@ class Retargeter:
         self._previous: tuple[np.ndarray, np.ndarray] | None = None
         self._first: np.ndarray | None = None  # frame 0's joint features, for its re-decoding
         self._state = None
-        self._roots: dict[str, tuple[np.ndarray, float, np.ndarray]] = {}  # position, heading, tilt
+        # per robot (rows in self.robots' order): root position, heading, tilt of the last frame
+        self._position = self._heading = self._tilt = None
         self._start: dict[str, StartPose] = {}
 
     def _features(self, position: np.ndarray, rotation: np.ndarray, local: np.ndarray) -> np.ndarray:
@@ -241,40 +242,37 @@ class Retargeter:
             first[0:6] = x[0:6]
             self._state = self.checkpoint.model.new_state(torch.from_numpy(self.betas)[None], self.robots)
             both = self._decode(np.stack([first, x]))
-            self._roots = {}
-            for r, out in zip(self.robots, both):
-                self._advance_root(r, out[0], first_frame=True)
+            self._advance_roots(np.stack([out[0, :9] for out in both]), first_frame=True)
             rows = [out[1] for out in both]
         else:
             rows = [out[0] for out in self._decode(x[None])]
         self._previous = (position, rotation)
-        frames = {}
-        for r, y in zip(self.robots, rows):
-            root_pos, root_rot = self._advance_root(r, y, first_frame=self._frames == 0)
-            frames[r] = self._frame(r, y, root_pos, root_rot)
+        root_pos, root_rot = self._advance_roots(np.stack([y[:9] for y in rows]), first_frame=self._frames == 0)
+        quats = geo.matrix_to_quat_wxyz(root_rot)
+        frames = {r: self._frame(r, y, root_pos[k], quats[k]) for k, (r, y) in enumerate(zip(self.robots, rows))}
         self._frames += 1
         return frames
 
-    def _advance_root(self, robot: str, y: np.ndarray, first_frame: bool) -> tuple[np.ndarray, np.ndarray]:
-        """The running form of ``motion.features.dead_reckon_with_gravity``."""
-        tilt = tilt_of_gravity(y[6:9])
+    def _advance_roots(self, roots: np.ndarray, first_frame: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The running form of ``motion.features.dead_reckon_with_gravity``, all robots at once:
+        ``roots`` (R, 9) = [v, w, g] per robot -> root positions (R, 3), rotations (R, 3, 3)."""
+        roots = roots.astype(np.float64)
+        tilt = tilt_of_gravity(roots[:, 6:9])
         if first_frame:
-            start = self._start[robot]
-            position, heading = start.position.astype(np.float64), float(heading_of(start.rotation))
+            position = np.stack([self._start[r].position for r in self.robots]).astype(np.float64)
+            heading = heading_of(np.stack([self._start[r].rotation for r in self.robots]))
         else:
-            position, heading, previous_tilt = self._roots[robot]
-            heading = heading + float(heading_increments(previous_tilt, y[3:6], tilt, self.fps))
-        rotation = yaw_matrix(np.float64(heading)) @ tilt
+            heading = self._heading + heading_increments(self._tilt, roots[:, 3:6], tilt, self.fps)
+        rotation = yaw_matrix(heading) @ tilt
         if not first_frame:
-            position = position + rotation @ y[0:3].astype(np.float64) / self.fps
-        self._roots[robot] = (position, heading, tilt)
+            position = self._position + np.einsum("rij,rj->ri", rotation, roots[:, 0:3]) / self.fps
+        self._position, self._heading, self._tilt = position, heading, tilt
         return position, rotation
 
-    def _frame(self, robot: str, y: np.ndarray, root_pos: np.ndarray, root_rot: np.ndarray) -> RobotFrame:
+    def _frame(self, robot: str, y: np.ndarray, root_pos: np.ndarray, quat: np.ndarray) -> RobotFrame:
         info = self.checkpoint.robot_info(robot)
         ranges = np.asarray(info["joint_range"], dtype=np.float64)
         dof = np.clip(y[9:].astype(np.float64), ranges[:, 0], ranges[:, 1])
-        quat = geo.matrix_to_quat_wxyz(root_rot[None])[0]
         root = root_pos.copy()
         if self.ground:
             model = self.models[robot]
