@@ -1,12 +1,13 @@
 """The main job: human motion -> every robot with the unified model, whole clips or streaming.
 
 Batch (``retarget_clip``): the clip is decoded once for all robots (``model.infer``), each root
-path is dead-reckoned from the predicted base-frame velocities with the predicted gravity holding
-roll and pitch, joints are clamped to their ranges, and the feet are grounded:
+path is dead-reckoned from the predicted base-frame velocities (the tilt pulled towards the
+predicted gravity), joints are clamped to their ranges, and the feet are grounded:
 
   * contacts come from the teacher's own detection on the scaled human (``teacher.targets``);
-  * planted points do not slide: while points are planted, the root moves by minus their mean
-    horizontal slip, accumulated (a rigid shift: the joints are as predicted);
+  * optionally (``pin_feet``) planted points do not slide: while points are planted, the root
+    moves by minus their mean horizontal slip, accumulated (a rigid shift: the joints are as
+    predicted);
   * planted points sit on the floor: the lowest planted point's height, interpolated between
     contact phases and smoothed, is taken off the root height;
   * no point ends below the floor: what is left is lifted out with the teacher's
@@ -29,7 +30,7 @@ from adamorph.metrics import foot_points_world, keypoint_error
 from adamorph.model.checkpoint import Checkpoint, check_robots, load_checkpoint
 from adamorph.model.infer import StartPose, decode, human_features, prior_start_pose, to_trajectory
 from adamorph.motion.clip import HumanClip
-from adamorph.motion.features import GRAVITY_WORLD, heading_increments, heading_of, tilt_of_gravity, yaw_matrix
+from adamorph.motion.features import GRAVITY_WORLD, dead_reckon_step
 from adamorph.robots.registry import get_robot, load_registry
 from adamorph.robots.robot import Robot
 from adamorph.robots.trajectory import RobotTrajectory
@@ -104,9 +105,14 @@ def seat_planted_feet(robot: Robot, traj: RobotTrajectory, planted: np.ndarray) 
     return _shift_root(traj, offset)
 
 
-def ground_feet(robot: Robot, traj: RobotTrajectory, targets: TeacherTargets) -> RobotTrajectory:
+def ground_feet(robot: Robot, traj: RobotTrajectory, targets: TeacherTargets, pin_feet: bool = False) -> RobotTrajectory:
+    """Seat the planted feet on the floor and lift what is below it; with ``pin_feet`` also stop
+    planted points from sliding (off by default: it makes the root follow the predicted legs'
+    stride, which lowered the validation root-speed PCC median 0.93 -> 0.65, docs/model.md)."""
     planted = targets.planted_points()
-    return seat_planted_feet(robot, pin_planted_feet(robot, traj, planted), planted)
+    if pin_feet:
+        traj = pin_planted_feet(robot, traj, planted)
+    return seat_planted_feet(robot, traj, planted)
 
 
 @dataclass
@@ -115,7 +121,8 @@ class RetargetResult:
     targets: dict[str, TeacherTargets]
 
 
-def retarget_clip(clip: HumanClip, checkpoint: Checkpoint, robots: list[str], ground: bool = True) -> RetargetResult:
+def retarget_clip(clip: HumanClip, checkpoint: Checkpoint, robots: list[str], ground: bool = True,
+                  pin_feet: bool = False) -> RetargetResult:
     """Every requested robot's trajectory for ``clip`` from one decoding pass, grounded, with its
     per-frame keypoint error against the teacher's targets (the HDF5 layout of ``ik``)."""
     check_clip(clip, clip.source_file or clip.name)
@@ -126,7 +133,7 @@ def retarget_clip(clip: HumanClip, checkpoint: Checkpoint, robots: list[str], gr
         traj = to_trajectory(checkpoint, name, outputs[name], clip.fps, start_pose(checkpoint, robot, clip))
         targets = build_targets(clip, robot)
         if ground:
-            traj = ground_feet(robot, traj, targets)
+            traj = ground_feet(robot, traj, targets, pin_feet)
         trajectories[name] = replace(traj, keypoint_error_m=keypoint_error(robot, traj, targets.positions))
         all_targets[name] = targets
     return RetargetResult(trajectories, all_targets)
@@ -194,8 +201,8 @@ class Retargeter:
         self._previous: tuple[np.ndarray, np.ndarray] | None = None
         self._first: np.ndarray | None = None  # frame 0's joint features, for its re-decoding
         self._state = None
-        # per robot (rows in self.robots' order): root position, heading, tilt of the last frame
-        self._position = self._heading = self._tilt = None
+        # per robot (rows in self.robots' order): root position and rotation of the last frame
+        self._position = self._rotation = None
         self._start: dict[str, StartPose] = {}
 
     def _features(self, position: np.ndarray, rotation: np.ndarray, local: np.ndarray) -> np.ndarray:
@@ -257,16 +264,13 @@ class Retargeter:
         """The running form of ``motion.features.dead_reckon_with_gravity``, all robots at once:
         ``roots`` (R, 9) = [v, w, g] per robot -> root positions (R, 3), rotations (R, 3, 3)."""
         roots = roots.astype(np.float64)
-        tilt = tilt_of_gravity(roots[:, 6:9])
         if first_frame:
             position = np.stack([self._start[r].position for r in self.robots]).astype(np.float64)
-            heading = heading_of(np.stack([self._start[r].rotation for r in self.robots]))
+            rotation = np.stack([self._start[r].rotation for r in self.robots]).astype(np.float64)
         else:
-            heading = self._heading + heading_increments(self._tilt, roots[:, 3:6], tilt, self.fps)
-        rotation = yaw_matrix(heading) @ tilt
-        if not first_frame:
-            position = self._position + np.einsum("rij,rj->ri", rotation, roots[:, 0:3]) / self.fps
-        self._position, self._heading, self._tilt = position, heading, tilt
+            position, rotation = dead_reckon_step(self._position, self._rotation, roots[:, 0:3], roots[:, 3:6],
+                                                  roots[:, 6:9], self.fps)
+        self._position, self._rotation = position, rotation
         return position, rotation
 
     def _frame(self, robot: str, y: np.ndarray, root_pos: np.ndarray, quat: np.ndarray) -> RobotFrame:
@@ -357,6 +361,7 @@ class RetargetJob:
     causal: bool = False
     ground: bool = True
     fps: float = 30.0
+    pin_feet: bool = False
 
 
 _WORKER_MODEL: tuple[Checkpoint, list[str]] | None = None  # inherited by forked workers
@@ -371,7 +376,7 @@ def _run_job(job: RetargetJob) -> tuple[object, int, str]:
         clip = load_human(job.source, LoadOptions(fps=job.fps))
         check_clip(clip, str(job.source))
         result = stream_clip(clip, checkpoint, robots) if job.causal else retarget_clip(clip, checkpoint, robots,
-                                                                                        job.ground)
+                                                                                        job.ground, job.pin_feet)
         write_outputs(str(job.source), clip, result, checkpoint, score(clip, result), job.mcap_path, job.h5_path)
         return job.source, clip.num_frames, ""
     except InputError as exc:

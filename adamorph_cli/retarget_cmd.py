@@ -26,10 +26,13 @@ SUFFIXES = (".mcap", ".bvh", ".npz")
               help="Model checkpoint (.safetensors); default: the model shipped with adamorph.")
 @click.option("--causal", is_flag=True, help="Run the streaming path frame by frame (as teleoperation would).")
 @click.option("--no-ground", is_flag=True, help="Keep the dead-reckoned root as predicted (no foot grounding).")
+@click.option("--pin-feet", is_flag=True, help="Also stop planted feet from sliding (the root follows the legs; "
+                                               "less skating, a less faithful root speed).")
 @click.option("--fps", default=30.0, show_default=True, help="Frame rate when an input is BVH/npz.")
 @click.option("--workers", type=int, default=None, help="Processes for a folder (default: one per CPU core).")
 def retarget(inputs: tuple[Path, ...], robot_names: str, output: Path | None, h5_path: Path | None,
-             checkpoint: Path | None, causal: bool, no_ground: bool, fps: float, workers: int | None) -> None:
+             checkpoint: Path | None, causal: bool, no_ground: bool, pin_feet: bool, fps: float,
+             workers: int | None) -> None:
     """Retarget human motion onto robots with the unified AdaMorph model.
 
     INPUTS: human MCAPs from `adamorph convert`, or BVH / AMASS npz files (converted on the fly),
@@ -53,17 +56,17 @@ def retarget(inputs: tuple[Path, ...], robot_names: str, output: Path | None, h5
     ckpt, robots = load_model(str(checkpoint) if checkpoint else None, robot_names)
     single = len(inputs) == 1 and inputs[0].is_file()
     if single:
-        _one_clip(inputs[0], ckpt, robots, output, h5_path, causal, not no_ground, fps)
+        _one_clip(inputs[0], ckpt, robots, output, h5_path, causal, not no_ground, fps, pin_feet)
     else:
         if h5_path is not None:
             raise InputError("--h5: with several inputs or a folder, give the output folder with -o")
         if output is None:
             raise InputError("-o: give the output folder for several inputs or a folder")
-        _many_clips(inputs, ckpt, robots, output, causal, not no_ground, fps, workers)
+        _many_clips(inputs, ckpt, robots, output, causal, not no_ground, fps, workers, pin_feet)
 
 
 def _one_clip(source: Path, ckpt, robots: list[str], output: Path | None, h5_path: Path | None, causal: bool,
-              ground: bool, fps: float) -> None:
+              ground: bool, fps: float, pin_feet: bool = False) -> None:
     from adamorph.io.atomic import refuse_overwriting_inputs  # noqa: PLC0415
     from adamorph.motion.load import LoadOptions, load_human  # noqa: PLC0415
     from adamorph.retarget import check_clip, retarget_clip, score, stream_clip, write_outputs  # noqa: PLC0415
@@ -81,7 +84,7 @@ def _one_clip(source: Path, ckpt, robots: list[str], output: Path | None, h5_pat
     clip = load_human(source, LoadOptions(fps=fps))
     check_clip(clip, str(source))
     start = time.perf_counter()
-    result = stream_clip(clip, ckpt, robots) if causal else retarget_clip(clip, ckpt, robots, ground=ground)
+    result = stream_clip(clip, ckpt, robots) if causal else retarget_clip(clip, ckpt, robots, ground, pin_feet)
     seconds = time.perf_counter() - start
     table = score(clip, result)
     write_outputs(str(source), clip, result, ckpt, table, output, h5_path)
@@ -94,7 +97,7 @@ def _one_clip(source: Path, ckpt, robots: list[str], output: Path | None, h5_pat
 
 
 def _many_clips(inputs, ckpt, robots, folder: Path, causal: bool, ground: bool, fps: float,
-                workers: int | None) -> None:
+                workers: int | None, pin_feet: bool = False) -> None:
     from rich.console import Console  # noqa: PLC0415
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn  # noqa: PLC0415
 
@@ -110,7 +113,8 @@ def _many_clips(inputs, ckpt, robots, folder: Path, causal: bool, ground: bool, 
     stems = [s.stem for s in sources]
     if len(set(stems)) != len(stems):
         raise InputError(f"{folder}: two inputs share a file name; retarget them into separate folders")
-    jobs = [RetargetJob(s, folder / f"{s.stem}.mcap", folder / f"{s.stem}.h5", causal, ground, fps) for s in sources]
+    jobs = [RetargetJob(s, folder / f"{s.stem}.mcap", folder / f"{s.stem}.h5", causal, ground, fps, pin_feet)
+            for s in sources]
     failed, frames = [], 0
     start = time.perf_counter()
     with Progress(TextColumn("retarget"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),

@@ -28,12 +28,15 @@ COLUMNS = [("root_speed_pcc", "root PCC"), ("activity_pcc", "act PCC"), ("activi
            ("limit_violations", "viol")]
 
 
+PIN_FEET = False
+
+
 def grounded_table(checkpoint, clips, robots) -> dict[str, dict[str, list]]:
     from adamorph.retarget import retarget_clip  # noqa: PLC0415
 
     table: dict[str, dict[str, list]] = {r: {} for r in robots}
     for item in clips:
-        result = retarget_clip(item.clip, checkpoint, robots)
+        result = retarget_clip(item.clip, checkpoint, robots, pin_feet=PIN_FEET)
         scores = score_trajectories(item.clip, result.trajectories, item.clip_id, self_collision=False)
         for r in robots:
             for key in FIGURES:
@@ -51,8 +54,11 @@ def main() -> None:
     parser.add_argument("--clips", type=int, default=0, help="validation clips to use, evenly spaced (0: all)")
     parser.add_argument("--robots", default="all")
     parser.add_argument("--grounded", action="store_true")
+    parser.add_argument("--pin-feet", action="store_true", help="with --grounded: retarget's --pin-feet")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
+    global PIN_FEET
+    PIN_FEET = args.pin_feet
     ckpt = load_checkpoint(args.checkpoint)
     robots = ckpt.robots if args.robots == "all" else args.robots.split(",")
     ids = ckpt.meta["split"]["validation"]

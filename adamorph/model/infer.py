@@ -1,8 +1,8 @@
 """A human clip through a checkpoint: per robot a ``RobotTrajectory`` in the teacher's layout.
 
     features x (T, 135) --standardise--> network --(chunks of frames, one pass for all robots)-->
-    y (T, 9 + N_k) --physical units--> root path by dead reckoning (heading and position integrated
-    from a start pose; roll and pitch from the predicted gravity, ``motion.features``) + joints clamped to their ranges
+    y (T, 9 + N_k) --physical units--> root path by dead reckoning from a start pose (w and v
+    integrated, the tilt pulled towards the predicted gravity: ``motion.features``) + joints clamped to their ranges
 
 A causal model decodes the clip in chunks that carry the attention cache across them, so the
 result equals frame-by-frame streaming and no window seams exist. A full-window model decodes
@@ -19,7 +19,7 @@ import torch
 from adamorph import geometry as geo
 from adamorph.model.checkpoint import Checkpoint
 from adamorph.motion.clip import HumanClip
-from adamorph.motion.features import compute_features, dead_reckon_with_gravity, heading_of
+from adamorph.motion.features import compute_features, dead_reckon_with_gravity
 from adamorph.robots.trajectory import RobotTrajectory
 
 CHUNK_FRAMES = 512  # frames per causal pass: bounds memory on long clips
@@ -95,12 +95,12 @@ def prior_start_pose(checkpoint: Checkpoint, robot: str, clip: HumanClip) -> Sta
 
 def to_trajectory(checkpoint: Checkpoint, robot: str, outputs: np.ndarray, fps: float, start: StartPose,
                   source: str = "") -> RobotTrajectory:
-    """Dead-reckon the root from the predicted base-frame velocities (gravity holding roll and
-    pitch) and clamp the joints to their ranges."""
+    """Dead-reckon the root from the predicted base-frame velocities (the tilt pulled towards the
+    predicted gravity) and clamp the joints to their ranges."""
     info = checkpoint.robot_info(robot)
     ranges = np.asarray(info["joint_range"], dtype=np.float64)
     position, rotation = dead_reckon_with_gravity(outputs[:, 0:3], outputs[:, 3:6], outputs[:, 6:9], fps,
-                                                  start.position, float(heading_of(start.rotation)))
+                                                  start.position, start.rotation)
     dof = np.clip(outputs[:, 9:].astype(np.float64), ranges[:, 0], ranges[:, 1])
     return RobotTrajectory(robot=robot, fps=fps, root_pos=position, root_quat_wxyz=geo.matrix_to_quat_wxyz(rotation),
                            dof_pos=dof, joint_names=tuple(info["joint_names"]), joint_range=ranges,

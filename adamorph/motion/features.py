@@ -93,58 +93,43 @@ def dead_reckon(linear_velocity: np.ndarray, angular_velocity: np.ndarray, fps: 
     return position, rotation
 
 
-# Dead reckoning with a predicted gravity (the model's output): an orientation whose projected
-# gravity is g factors uniquely as R = Yaw(psi) Tilt(g), Tilt(g) the smallest rotation taking g
-# onto the world's down. Roll and pitch then come from g every frame and cannot drift; only the
-# heading psi is integrated, psi_t = psi_{t-1} + yaw(Tilt_{t-1} exp(w_t dt) Tilt_t^T), which
-# depends on predictions alone, so the whole scan is a cumulative sum (no per-frame loop).
-
-def tilt_of_gravity(gravity: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) Tilt(g): the smallest rotation with Tilt g = [0, 0, -1] (so Tilt^T down = g)."""
-    gravity = np.asarray(gravity, dtype=np.float64)
-    flat = gravity.reshape(-1, 3)
-    return geo.rotation_between(flat, np.broadcast_to(GRAVITY_WORLD, flat.shape)).reshape(gravity.shape + (3,))
+# Dead reckoning with a predicted gravity (the model's output): a complementary filter. The
+# orientation is integrated from w as above (the path the training losses integrate), then tilted
+# a fraction ``gain`` of the way towards the predicted gravity every frame, so roll and pitch
+# cannot drift on long clips while the frame-to-frame motion stays that of w. Measured on held-out
+# walks (docs/model.md): holding the predicted gravity exactly every frame made the feet skate
+# 2-3x more, because its frame-to-frame noise turns the velocity; integrating w alone drifts.
+GRAVITY_GAIN = 0.05
 
 
-def yaw_matrix(heading: np.ndarray) -> np.ndarray:
-    c, s = np.cos(heading), np.sin(heading)
-    out = np.zeros(np.shape(heading) + (3, 3))
-    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1], out[..., 2, 2] = c, -s, s, c, 1.0
-    return out
-
-
-def _yaw_angle(mats: np.ndarray) -> np.ndarray:
-    """Angle of the rotation about z nearest to each matrix."""
-    return np.arctan2(mats[..., 1, 0] - mats[..., 0, 1], mats[..., 0, 0] + mats[..., 1, 1])
-
-
-def heading_of(rotation: np.ndarray, gravity: np.ndarray | None = None) -> np.ndarray:
-    """psi with R ~ Yaw(psi) Tilt(g), g = R^T down unless given."""
-    rotation = np.asarray(rotation, dtype=np.float64)
-    if gravity is None:
-        gravity = np.einsum("...ji,j->...i", rotation, GRAVITY_WORLD)
-    return _yaw_angle(rotation @ np.swapaxes(tilt_of_gravity(gravity), -1, -2))
-
-
-def heading_increments(previous_tilt: np.ndarray, angular_velocity: np.ndarray, tilt: np.ndarray,
-                       fps: float) -> np.ndarray:
-    """yaw(Tilt_{t-1} exp(w_t / fps) Tilt_t^T) for aligned stacks (..., 3, 3), (..., 3), (..., 3, 3)."""
+def dead_reckon_step(position: np.ndarray, rotation: np.ndarray, linear_velocity: np.ndarray,
+                     angular_velocity: np.ndarray, gravity: np.ndarray, fps: float,
+                     gain: float = GRAVITY_GAIN) -> tuple[np.ndarray, np.ndarray]:
+    """One frame of ``dead_reckon_with_gravity`` for a stack (..., 3) / (..., 3, 3) of roots."""
     step = geo.so3_exp(np.asarray(angular_velocity, dtype=np.float64) / fps)
-    return _yaw_angle(previous_tilt @ step @ np.swapaxes(tilt, -1, -2))
+    rotation = geo.orthonormalize(rotation @ step)
+    current = np.einsum("...ji,j->...i", rotation, GRAVITY_WORLD)
+    wanted = np.asarray(gravity, dtype=np.float64)
+    wanted = wanted / np.maximum(np.linalg.norm(wanted, axis=-1, keepdims=True), 1e-9)
+    axis = np.cross(wanted, current)
+    sin = np.linalg.norm(axis, axis=-1, keepdims=True)
+    angle = np.arctan2(sin, np.sum(wanted * current, axis=-1, keepdims=True))
+    correction = np.where(sin > 1e-12, axis / np.maximum(sin, 1e-12) * angle * gain, 0.0)
+    rotation = rotation @ geo.axis_angle_to_matrix(correction.reshape(-1, 3)).reshape(rotation.shape)
+    position = position + np.einsum("...ij,...j->...i", rotation, linear_velocity) / fps
+    return position, rotation
 
 
 def dead_reckon_with_gravity(linear_velocity: np.ndarray, angular_velocity: np.ndarray, gravity: np.ndarray,
-                             fps: float, start_position: np.ndarray, start_heading: float
-                             ) -> tuple[np.ndarray, np.ndarray]:
+                             fps: float, start_position: np.ndarray, start_rotation: np.ndarray,
+                             gain: float = GRAVITY_GAIN) -> tuple[np.ndarray, np.ndarray]:
     """Positions (T, 3) and rotations (T, 3, 3) from base-frame v, w and a projected gravity per
-    frame (see above); frame 0 is (start_position, Yaw(start_heading) Tilt(g_0))."""
-    tilt = tilt_of_gravity(gravity)
-    heading = np.empty(len(tilt))
-    heading[0] = start_heading
-    if len(tilt) > 1:
-        heading[1:] = start_heading + np.cumsum(heading_increments(tilt[:-1], angular_velocity[1:], tilt[1:], fps))
-    rotation = yaw_matrix(heading) @ tilt
-    steps = np.einsum("tij,tj->ti", rotation, linear_velocity) / fps
-    steps[0] = 0.0
-    position = np.asarray(start_position, dtype=np.float64) + np.cumsum(steps, axis=0)
+    frame (the complementary filter above); frame 0 is the start pose."""
+    num_frames = linear_velocity.shape[0]
+    rotation = np.empty((num_frames, 3, 3))
+    position = np.empty((num_frames, 3))
+    rotation[0], position[0] = start_rotation, start_position
+    for t in range(1, num_frames):
+        position[t], rotation[t] = dead_reckon_step(position[t - 1], rotation[t - 1], linear_velocity[t],
+                                                    angular_velocity[t], gravity[t], fps, gain)
     return position, rotation

@@ -79,7 +79,7 @@ def test_grounded_feet_stay_out_of_the_floor(walk, tiny_checkpoint) -> None:
     from adamorph.robots.registry import get_robot
 
     clip = load_motion(walk)
-    result = retarget_clip(clip, load_checkpoint(tiny_checkpoint), MODEL_ROBOTS)
+    result = retarget_clip(clip, load_checkpoint(tiny_checkpoint), MODEL_ROBOTS, pin_feet=True)
     for name, traj in result.trajectories.items():
         robot = get_robot(name)
         feet = foot_points_world(robot, traj)
