@@ -66,14 +66,19 @@ class ModelConfig:
 CONFIG_NAMES = ("small", "paper")
 
 
-def load_config(name_or_path: str) -> ModelConfig:
-    """A shipped config by name (``small``, ``paper``) or a TOML file of ModelConfig fields."""
+def read_config_file(name_or_path: str) -> dict:
+    """The [model] and [train] tables of a shipped config (``small``, ``paper``) or a TOML file."""
     if name_or_path in CONFIG_NAMES:
         text = resources.files("adamorph.model").joinpath(f"configs/{name_or_path}.toml").read_text()
     else:
         with open(name_or_path, encoding="utf-8") as handle:
             text = handle.read()
-    return ModelConfig.from_dict(tomllib.loads(text).get("model", {}))
+    return tomllib.loads(text)
+
+
+def load_config(name_or_path: str) -> ModelConfig:
+    """The ModelConfig of a shipped config by name or of a TOML file."""
+    return ModelConfig.from_dict(read_config_file(name_or_path).get("model", {}))
 
 
 def alibi_slopes(heads: int) -> torch.Tensor:

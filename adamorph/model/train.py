@@ -21,10 +21,8 @@ import json
 import math
 import os
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields, replace
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +32,7 @@ import torch.distributed as dist
 from adamorph.model import losses
 from adamorph.model.checkpoint import export_checkpoint
 from adamorph.model.data import FeatureStatistics, TrainingSet, WindowSampler, split_clips, start_priors
-from adamorph.model.network import CONFIG_NAMES, AdaMorph, ModelConfig, load_config
+from adamorph.model.network import AdaMorph, ModelConfig, load_config, read_config_file
 
 STATE_FILE = "state.pt"
 
@@ -65,12 +63,8 @@ class TrainConfig:
 
 
 def load_train_config(name_or_path: str) -> TrainConfig:
-    if name_or_path in CONFIG_NAMES:
-        text = resources.files("adamorph.model").joinpath(f"configs/{name_or_path}.toml").read_text()
-    else:
-        with open(name_or_path, encoding="utf-8") as handle:
-            text = handle.read()
-    return TrainConfig.from_dict(tomllib.loads(text).get("train", {}))
+    """The TrainConfig of a shipped config by name or of a TOML file."""
+    return TrainConfig.from_dict(read_config_file(name_or_path).get("train", {}))
 
 
 def lr_factor(step: int, warmup: int, total: int) -> float:

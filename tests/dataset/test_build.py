@@ -16,23 +16,15 @@ from adamorph.dataset.format import DatasetError, read_index
 from adamorph.motion.features import compute_features
 from adamorph.motion.load import LoadOptions, load_motion
 from adamorph.teacher.solver import TeacherConfig
-from tests.conftest import BYE, RUN, WAVE
+from tests.conftest import BYE, RUN, WAVE, short_copy
 
 ROBOTS = ["unitree_g1", "robotis_op3"]
-
-
-def _short_copy(source: Path, folder: Path, frames: int) -> Path:
-    head, _, motion = source.read_text().partition("MOTION")
-    lines = [line for line in motion.splitlines() if line.strip()][2:2 + frames]
-    target = folder / source.name
-    target.write_text(f"{head}MOTION\nFrames: {len(lines)}\nFrame Time: 0.0333333\n" + "\n".join(lines) + "\n")
-    return target
 
 
 @pytest.fixture(scope="module")
 def sources(tmp_path_factory) -> list[Path]:
     folder = tmp_path_factory.mktemp("sources")
-    return [_short_copy(RUN, folder, 40), _short_copy(WAVE, folder, 50), _short_copy(BYE, folder, 35)]
+    return [short_copy(RUN, folder, 40), short_copy(WAVE, folder, 50), short_copy(BYE, folder, 35)]
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +55,7 @@ def test_changed_source_is_relabelled(sources, tmp_path) -> None:
     build_dataset(sources[:2], folder, ROBOTS[:1], workers=1)
     edited = tmp_path / "edited"
     edited.mkdir()
-    changed = _short_copy(RUN, edited, 41)  # same name, one more frame
+    changed = short_copy(RUN, edited, 41)  # same name, one more frame
     report = build_dataset([changed, sources[1]], folder, ROBOTS[:1], workers=1)
     assert [c[0] for c in report.built] == [RUN.stem] and [c[0] for c in report.kept] == [WAVE.stem]
     assert read_index(folder)["clips"][0]["frames"] == 41
