@@ -67,19 +67,26 @@ def choose_clips(sources: list[Path], checkpoint: Checkpoint, settings: AdaptSet
     return train, pick(split.get("validation", []), settings.validation_clips)
 
 
-def adapt_robot(robot: str, checkpoint: Checkpoint, output: Path, work: Path, corpus: list[Path] | None = None,
-                settings: AdaptSettings = AdaptSettings(), replace_robot: bool = False, resume: bool = False,
-                on_label: Callable[[str, int, int], None] | None = None,
-                on_step: Callable[[int, dict], None] | None = None) -> tuple[Path, Trainer]:
-    """Label, train the new robot's prompt and head, write ``output``; returns it and the trainer."""
+def check_adaptable(robot: str, checkpoint: Checkpoint, replace_robot: bool = False):
+    """The robot's model, after refusing what cannot be adapted: an unknown or broken robot file,
+    a robot the checkpoint has (unless ``replace_robot``), kept robots whose joints changed."""
     model = get_robot(robot)  # a bad robot file is its own one-line error
+    if robot in checkpoint.robots and not replace_robot:
+        raise InputError(f"{checkpoint.path}: already has robot {robot} (pass --replace to train it again)")
     from adamorph.retarget import resolve_model_robots  # noqa: PLC0415 - checks the kept robots' joints
 
     kept = [r for r in checkpoint.robots if r != robot]
     if kept:
         resolve_model_robots(checkpoint, kept)
-    if robot in checkpoint.robots and not replace_robot:
-        raise InputError(f"{checkpoint.path}: already has robot {robot} (pass --replace to train it again)")
+    return model
+
+
+def adapt_robot(robot: str, checkpoint: Checkpoint, output: Path, work: Path, corpus: list[Path] | None = None,
+                settings: AdaptSettings = AdaptSettings(), replace_robot: bool = False, resume: bool = False,
+                on_label: Callable[[str, int, int], None] | None = None,
+                on_step: Callable[[int, dict], None] | None = None) -> tuple[Path, Trainer]:
+    """Label, train the new robot's prompt and head, write ``output``; returns it and the trainer."""
+    model = check_adaptable(robot, checkpoint, replace_robot)
     if not resume and (work / "run" / "state.pt").exists():
         raise InputError(f"{work}: holds an adaptation run already; pass --resume to continue it")
     train_sources, val_sources = choose_clips(corpus_sources(checkpoint, corpus), checkpoint, settings)

@@ -40,7 +40,7 @@ def adapt(robot: str, checkpoint: Path | None, output: Path, corpus: tuple[Path,
     """
     from tqdm import tqdm  # noqa: PLC0415
 
-    from adamorph.adaptation import AdaptSettings, adapt_robot  # noqa: PLC0415
+    from adamorph.adaptation import AdaptSettings, adapt_robot, check_adaptable  # noqa: PLC0415
     from adamorph.model.checkpoint import load_checkpoint  # noqa: PLC0415
     from adamorph.validation import load_labelled_clips, medians, score_model  # noqa: PLC0415
 
@@ -51,21 +51,24 @@ def adapt(robot: str, checkpoint: Path | None, output: Path, corpus: tuple[Path,
     base = load_checkpoint(checkpoint)
     if output.resolve() == base.path.resolve():
         raise InputError(f"{output}: would overwrite the checkpoint it extends; choose another -o")
+    check_adaptable(robot, base, replace_robot)  # before any progress bar: errors stay one line
     work = work or output.with_name(output.stem + ".work")
     settings = AdaptSettings(train_clips=clips, validation_clips=validation_clips, steps=steps, workers=workers)
     bars: dict[str, tqdm] = {}
 
     def on_label(name: str, done: int, total: int) -> None:
-        bar = bars.setdefault(name, tqdm(total=total, desc=f"labelling {name} clips", unit="clip"))
-        bar.update(done - bar.n)
+        if name not in bars:
+            bars[name] = tqdm(total=total, desc=f"labelling {name} clips", unit="clip")
+        bars[name].update(done - bars[name].n)
 
-    with tqdm(total=steps, desc=f"adapting {robot}", unit="step") as bar:
-        def on_step(step: int, record: dict) -> None:
-            bar.n = step
-            bar.set_postfix({"L_inst": f"{record['inst']:.4f}"}, refresh=True)
+    def on_step(step: int, record: dict) -> None:  # the bar opens with the first step: errors before stay one line
+        if "train" not in bars:
+            bars["train"] = tqdm(total=steps, desc=f"adapting {robot}", unit="step")
+        bars["train"].n = step
+        bars["train"].set_postfix({"L_inst": f"{record['inst']:.4f}"}, refresh=True)
 
-        path, _ = adapt_robot(robot, base, output, work, list(corpus) or None, settings, replace_robot, resume,
-                              on_label, on_step)
+    path, _ = adapt_robot(robot, base, output, work, list(corpus) or None, settings, replace_robot, resume,
+                          on_label, on_step)
     for bar in bars.values():
         bar.close()
     click.echo(f"wrote {path} ({len(load_checkpoint(path).robots)} robots)")

@@ -117,7 +117,8 @@ def commands_for(case: make_corpus.Case, source: Path, out: Path) -> dict[str, l
         walk = make_corpus.DATA / "bandai_walk_normal.bvh"
         return {"retarget": ["retarget", walk, "--checkpoint", source, "--robots", robot, "--h5", out / "clip.h5"],
                 "prompts": ["prompts", "--checkpoint", source, "-o", out / "prompts"],
-                "adapt": ["adapt", "--robot", "robotis_op3", "--checkpoint", source, "-o", out / "new.safetensors"]}
+                "adapt": ["adapt", "--robot", "robotis_op3", "--replace", "--checkpoint", source, "-o",
+                          out / "new.safetensors"]}
     if case.kind == "mcap":
         return {
             "info": ["info", source],
