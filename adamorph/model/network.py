@@ -56,11 +56,15 @@ class ModelConfig:
 
     @classmethod
     def from_dict(cls, values: dict) -> ModelConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f"unknown model config field(s): {', '.join(unknown)}")
-        return cls(**values)
+        return config_from_dict(cls, values, "model")
+
+
+def config_from_dict(cls, values: dict, what: str):
+    """``cls(**values)`` for a config dataclass, refusing fields it does not have."""
+    unknown = sorted(set(values) - {f.name for f in fields(cls)})
+    if unknown:
+        raise ValueError(f"unknown {what} config field(s): {', '.join(unknown)}")
+    return cls(**values)
 
 
 CONFIG_NAMES = ("small", "paper")

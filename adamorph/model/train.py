@@ -22,7 +22,7 @@ import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +32,7 @@ import torch.distributed as dist
 from adamorph.model import losses
 from adamorph.model.checkpoint import export_checkpoint
 from adamorph.model.data import FeatureStatistics, TrainingSet, WindowSampler, split_clips, start_priors
-from adamorph.model.network import AdaMorph, ModelConfig, load_config, read_config_file
+from adamorph.model.network import AdaMorph, ModelConfig, config_from_dict, load_config, read_config_file
 
 STATE_FILE = "state.pt"
 
@@ -55,11 +55,7 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, values: dict) -> TrainConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f"unknown training config field(s): {', '.join(unknown)}")
-        return cls(**values)
+        return config_from_dict(cls, values, "training")
 
 
 def load_train_config(name_or_path: str) -> TrainConfig:
