@@ -96,9 +96,8 @@ def dead_reckon(linear_velocity: np.ndarray, angular_velocity: np.ndarray, fps: 
 # Dead reckoning with a predicted gravity (the model's output): a complementary filter. The
 # orientation is integrated from w as above (the path the training losses integrate), then tilted
 # a fraction ``gain`` of the way towards the predicted gravity every frame, so roll and pitch
-# cannot drift on long clips while the frame-to-frame motion stays that of w. Measured on held-out
-# walks (docs/model.md): holding the predicted gravity exactly every frame made the feet skate
-# 2-3x more, because its frame-to-frame noise turns the velocity; integrating w alone drifts.
+# cannot drift on long clips while the frame-to-frame motion stays that of w (holding the predicted
+# gravity exactly lets its frame-to-frame noise turn the velocity; comparison in docs/model.md).
 GRAVITY_GAIN = 0.05
 
 
