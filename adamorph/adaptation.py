@@ -101,7 +101,7 @@ def adapt_robot(robot: str, checkpoint: Checkpoint, output: Path, work: Path, co
                        window=checkpoint.meta.get("train", {}).get("window", 64), validate_every=10**9,
                        checkpoint_every=100, lambda_ramp=0.0,
                        lambda_max=checkpoint.meta.get("train", {}).get("lambda_max", 1.0))
-    trainer = Trainer(data, work / "run", train_config=tcfg, registry_hash=registry_hash(), base=checkpoint,
+    trainer = Trainer(data, work / "run", train_config=tcfg, registry_hash=registry_hash([*checkpoint.robots, robot]), base=checkpoint,
                       replace_robots=replace_robot)
     if resume:
         trainer.resume()

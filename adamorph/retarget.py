@@ -148,6 +148,26 @@ class RobotFrame:
     dof_pos: np.ndarray  # (N,) joints in the robot file's order, clamped to their ranges
 
 
+class _FootProbe:
+    """Height of a robot's lowest toe/heel point in one pose, by MuJoCo's C forward kinematics:
+    per frame it is about 50x faster than ``metrics.foot_points_world``'s numpy FK, which is
+    vectorised over frames and pays Python overhead per body."""
+
+    def __init__(self, robot: Robot) -> None:
+        import mujoco  # noqa: PLC0415
+
+        self._mujoco, self.robot = mujoco, robot
+        self.data = mujoco.MjData(robot.model)
+        self.body_ids = np.repeat(robot.foot_body_ids, 2)
+        self.points = robot.foot_points.reshape(4, 3)
+
+    def lowest(self, root_pos: np.ndarray, root_quat_wxyz: np.ndarray, dof_pos: np.ndarray) -> float:
+        self.data.qpos[:] = self.robot.qpos(root_pos, root_quat_wxyz, dof_pos)
+        self._mujoco.mj_kinematics(self.robot.model, self.data)
+        rot = self.data.xmat[self.body_ids].reshape(4, 3, 3)
+        return float((self.data.xpos[self.body_ids, 2] + np.einsum("kj,kj->k", rot[:, 2], self.points)).min())
+
+
 class Retargeter:
     """Streaming retargeting for teleoperation: ``step`` takes one human frame and returns a
     frame for every robot.
@@ -182,6 +202,9 @@ class Retargeter:
         self.fps = float(fps)
         self.ground = ground
         self.models = {r: get_robot(r) for r in self.robots}
+        self._ranges = {r: np.asarray(self.checkpoint.robot_info(r)["joint_range"], dtype=np.float64)
+                        for r in self.robots}
+        self._feet = {r: _FootProbe(self.models[r]) for r in self.robots}
         dim = self.checkpoint.model.cfg.betas_dim
         self.betas = np.zeros(dim, dtype=np.float32)
         if betas is not None:
@@ -274,16 +297,11 @@ class Retargeter:
         return position, rotation
 
     def _frame(self, robot: str, y: np.ndarray, root_pos: np.ndarray, quat: np.ndarray) -> RobotFrame:
-        info = self.checkpoint.robot_info(robot)
-        ranges = np.asarray(info["joint_range"], dtype=np.float64)
+        ranges = self._ranges[robot]
         dof = np.clip(y[9:].astype(np.float64), ranges[:, 0], ranges[:, 1])
         root = root_pos.copy()
         if self.ground:
-            model = self.models[robot]
-            one = RobotTrajectory(robot=robot, fps=self.fps, root_pos=root[None], root_quat_wxyz=quat[None],
-                                  dof_pos=dof[None], joint_names=tuple(info["joint_names"]), joint_range=ranges)
-            lowest = foot_points_world(model, one)[0, :, 2].min()
-            root[2] += max(0.0, -lowest)
+            root[2] += max(0.0, -self._feet[robot].lowest(root, quat, dof))
         return RobotFrame(root_pos=root, root_quat_wxyz=quat, dof_pos=dof)
 
 
@@ -327,7 +345,7 @@ def write_outputs(source: str, clip: HumanClip, result: RetargetResult, checkpoi
     from adamorph.robots.registry import registry_hash  # noqa: PLC0415
 
     trajectories = list(result.trajectories.values())
-    attrs = {"source_file": str(source), "producer": checkpoint.producer, "registry_hash": registry_hash(),
+    attrs = {"source_file": str(source), "producer": checkpoint.producer, "registry_hash": registry_hash(result.trajectories),
              "metrics_json": json.dumps(table), "checkpoint": checkpoint.name, "checkpoint_sha256": checkpoint.sha256}
     if h5_path is not None:
         write_robot_h5(h5_path, trajectories, human=clip, attrs=attrs)

@@ -113,7 +113,7 @@ def info(folder: Path) -> None:
     frames = int(sum(c["frames"] for c in index["clips"]))
     fps = float(settings["fps"])
     grid = Table(show_header=False, title=str(folder), title_justify="left")
-    current = settings.get("registry_hash") == registry_hash()
+    current = settings.get("registry_hash") == registry_hash(settings["robots"])
     for key, value in (("clips", f"{len(index['clips'])}"), ("frames", f"{frames:,} ({frames / fps / 3600:.2f} h at {fps:g} fps)"),
                        ("robots", ", ".join(settings["robots"])), ("failed sources", str(len(index["failed"]))),
                        ("registry", "matches this installation" if current else "DIFFERS from this installation (rebuild)"),

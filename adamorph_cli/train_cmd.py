@@ -83,7 +83,7 @@ def train(dataset_dir: Path, run_dir: Path, config_name: str, steps: int | None,
             bar.refresh()
 
         data = TrainingSet.load(dataset_dir, robots=robots, progress=loaded)
-    trainer = Trainer(data, run_dir, config_name, train_config, registry_hash=registry_hash(),
+    trainer = Trainer(data, run_dir, config_name, train_config, registry_hash=registry_hash(data.robots),
                       dataset_settings_hash=str(settings.get("settings_hash", "")))
     if resume and trainer.resume() and rank == 0:
         click.echo(f"resumed {run_dir} at step {trainer.step}")

@@ -36,7 +36,7 @@ _TEMP_FILE = re.compile(r"^\..+\.[0-9a-f]{12}\.tmp")  # adamorph.io.atomic's tem
 def make_settings(robots: list[str], options: LoadOptions, config) -> DatasetSettings:
     from adamorph.robots.registry import registry_hash  # noqa: PLC0415
 
-    return DatasetSettings(registry_hash=registry_hash(), robots=tuple(robots), fps=float(options.fps),
+    return DatasetSettings(registry_hash=registry_hash(robots), robots=tuple(robots), fps=float(options.fps),
                            load_options=dataclasses.asdict(options), teacher_config=dataclasses.asdict(config))
 
 
@@ -176,7 +176,7 @@ def output_attributes(source: Path, table: dict[str, dict[str, float]], producer
     """Root attributes of a labelled output file (HDF5 / MCAP metadata)."""
     from adamorph.robots.registry import registry_hash  # noqa: PLC0415
 
-    return {"source_file": str(source), "producer": producer, "registry_hash": registry_hash(),
+    return {"source_file": str(source), "producer": producer, "registry_hash": registry_hash(table),
             "metrics_json": json.dumps(table)}
 
 

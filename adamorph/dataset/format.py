@@ -105,8 +105,9 @@ def check_registry(folder: Path) -> dict:
     from adamorph.robots.registry import registry_hash  # noqa: PLC0415
 
     stored = read_settings(folder)
-    if stored.get("registry_hash") != registry_hash():
-        raise DatasetError(f"{Path(folder) / SETTINGS_FILE}: labelled with another robot registry "
-                           f"(hash {str(stored.get('registry_hash'))[:12]}, now {registry_hash()[:12]}); "
+    current = registry_hash(stored.get("robots") or [])
+    if stored.get("registry_hash") != current:
+        raise DatasetError(f"{Path(folder) / SETTINGS_FILE}: labelled with other robot files "
+                           f"(hash {str(stored.get('registry_hash'))[:12]}, now {current[:12]}); "
                            f"rebuild the dataset, or set ADAMORPH_ROBOTS_DIR to the robot files it was built with")
     return stored

@@ -20,6 +20,9 @@ from pathlib import Path
 
 import mujoco
 
+from adamorph.robots import collada
+from adamorph.robots.spec import AddedFrame, ModelEdits  # noqa: F401 (re-exported for the compile API)
+
 
 class AssetError(InputError):
     """The asset package or file is missing or does not compile."""
@@ -148,11 +151,18 @@ def _resolve_mesh_path(filename: str, urdf_dir: Path, package_dirs: dict[str, Pa
 
 
 def urdf_to_xml(urdf_path: Path, package_dirs: dict[str, Path]) -> str:
-    """URDF text ready for MuJoCo: absolute mesh paths, visuals and fixed links kept."""
+    """URDF text ready for MuJoCo: absolute mesh paths (COLLADA meshes replaced by STL copies),
+    visuals and fixed links kept."""
     root = ET.parse(urdf_path).getroot()
     for mesh in root.iter("mesh"):
         if "filename" in mesh.attrib:
-            mesh.attrib["filename"] = _resolve_mesh_path(mesh.attrib["filename"], urdf_path.parent, package_dirs)
+            resolved = _resolve_mesh_path(mesh.attrib["filename"], urdf_path.parent, package_dirs)
+            if collada.is_collada(resolved):
+                try:
+                    resolved = str(collada.stl_copy(Path(resolved)))
+                except collada.ColladaError as exc:
+                    raise AssetError(f"{urdf_path.name}: {exc}") from None
+            mesh.attrib["filename"] = resolved
     # Visual/collision names must be unique for MuJoCo, which otherwise warns on stderr on every
     # load (Fourier GR3 names both feet's cylinders alike) and leaves the geom unnamed.
     seen: set[str] = set()
@@ -190,12 +200,27 @@ def _ensure_free_root(spec: mujoco.MjSpec, root_body: str) -> None:
     body.add_freejoint(name="root")
 
 
+def _apply_edits(spec: mujoco.MjSpec, edits: ModelEdits) -> None:
+    if edits.min_mass_kg > 0:
+        spec.compiler.boundmass = edits.min_mass_kg
+    if edits.min_inertia_kg_m2 > 0:
+        spec.compiler.boundinertia = edits.min_inertia_kg_m2
+    for frame in edits.frames:
+        parent = spec.body(frame.parent)
+        if parent is None:
+            raise AssetError(f"added frame '{frame.name}': parent body '{frame.parent}' not in model")
+        if spec.body(frame.name) is not None:
+            raise AssetError(f"added frame '{frame.name}': the model already has a body of that name")
+        parent.add_body(name=frame.name, pos=list(frame.position_m), quat=list(frame.quat_wxyz))
+
+
 def load_spec(
     path: Path,
     fmt: str,
     root_body: str,
     package_dirs: dict[str, Path] | None = None,
     add_free_joint: bool = True,
+    edits: ModelEdits = ModelEdits(),
 ) -> mujoco.MjSpec:
     """Parse an MJCF or URDF file into an editable ``MjSpec`` with a free root joint."""
     if fmt not in ("urdf", "mjcf"):
@@ -210,6 +235,7 @@ def load_spec(
             raise
         detail = " ".join(str(exc).split())
         raise AssetError(f"{path}: not a readable {fmt.upper()} file ({detail})") from None
+    _apply_edits(spec, edits)
     if add_free_joint:
         _ensure_free_root(spec, root_body)
     return spec
@@ -221,9 +247,10 @@ def compile_model(
     root_body: str,
     package_dirs: dict[str, Path] | None = None,
     add_free_joint: bool = True,
+    edits: ModelEdits = ModelEdits(),
 ) -> mujoco.MjModel:
     """Compile the robot file into a static model."""
-    spec = load_spec(path, fmt, root_body, package_dirs, add_free_joint)
+    spec = load_spec(path, fmt, root_body, package_dirs, add_free_joint, edits)
     try:
         return spec.compile()
     except ValueError as exc:

@@ -35,8 +35,8 @@ from pathlib import Path
 
 import mujoco
 
-from adamorph.robots import assets
-from adamorph.robots.assets import AssetError, compile_model
+from adamorph.robots import assets, collada
+from adamorph.robots.assets import AssetError, ModelEdits, compile_model
 
 CACHE_DIR_ENV = "ADAMORPH_CACHE_DIR"
 FORMAT = b"adamorph-model-cache/1"
@@ -66,7 +66,7 @@ def models_dir() -> Path | None:
 @functools.cache
 def _code_version() -> bytes:
     digest = hashlib.sha256()
-    for module in (assets.__file__, __file__):
+    for module in (assets.__file__, collada.__file__, __file__):
         digest.update(Path(module).read_bytes())
     return digest.digest()
 
@@ -129,12 +129,12 @@ def _stat_line(path: Path) -> bytes:
 
 
 def cache_key(path: Path, fmt: str, root_body: str, package_dirs: dict[str, Path], add_free_joint: bool,
-              robot_file: Path | None = None) -> tuple[str, str]:
+              robot_file: Path | None = None, edits: ModelEdits = ModelEdits()) -> tuple[str, str]:
     """(slot, key): the slot names what is compiled (robot file and model file paths, compile
     arguments); the key hashes everything the compiled model depends on. Raises OSError when
     the model or robot file cannot be read."""
     path = Path(path).resolve()
-    arguments = repr((fmt, root_body, sorted((k, str(v)) for k, v in package_dirs.items()), add_free_joint))
+    arguments = repr((fmt, root_body, sorted((k, str(v)) for k, v in package_dirs.items()), add_free_joint, edits))
     slot = hashlib.sha256(f"{robot_file and Path(robot_file).resolve()}\0{path}\0{arguments}".encode())
     digest = hashlib.sha256(FORMAT + b"\0" + _code_version())
     digest.update(f"{mujoco.__version__}\0{platform.machine()}\0{sys.byteorder}\0{arguments}\n".encode())
@@ -209,19 +209,20 @@ def store(folder: Path, prefix: str, key: str, model: mujoco.MjModel) -> Path | 
 
 
 def cached_compile(path: Path, fmt: str, root_body: str, package_dirs: dict[str, Path] | None = None,
-                   add_free_joint: bool = True, robot_file: Path | None = None) -> mujoco.MjModel:
+                   add_free_joint: bool = True, robot_file: Path | None = None,
+                   edits: ModelEdits = ModelEdits()) -> mujoco.MjModel:
     """``assets.compile_model`` through the disk cache (same arguments, same model)."""
     package_dirs = package_dirs or {}
     folder = models_dir()
     if folder is None:
-        return compile_model(path, fmt, root_body, package_dirs, add_free_joint)
+        return compile_model(path, fmt, root_body, package_dirs, add_free_joint, edits)
     try:
-        slot, key = cache_key(path, fmt, root_body, package_dirs, add_free_joint, robot_file)
+        slot, key = cache_key(path, fmt, root_body, package_dirs, add_free_joint, robot_file, edits)
     except OSError:  # unreadable model file: the compile gives the error
-        return compile_model(path, fmt, root_body, package_dirs, add_free_joint)
+        return compile_model(path, fmt, root_body, package_dirs, add_free_joint, edits)
     prefix = _entry_prefix(Path(robot_file).stem if robot_file else Path(path).stem, slot)
     model = load_cached(folder, prefix, key)
     if model is None:
-        model = compile_model(path, fmt, root_body, package_dirs, add_free_joint)
+        model = compile_model(path, fmt, root_body, package_dirs, add_free_joint, edits)
         store(folder, prefix, key, model)
     return model

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import os
 from functools import lru_cache
+from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -59,9 +60,13 @@ def load_robot_file(path: Path) -> Robot:
     return build_robot(parse_robot_file(Path(path)))
 
 
-def registry_hash(robots_dir: Path | None = None) -> str:
-    """Stable sha256 over all robot files (names and bytes), independent of the folder path."""
+def registry_hash(robots: Iterable[str] | None = None, robots_dir: Path | None = None) -> str:
+    """Stable sha256 over the robot files (names and bytes) of ``robots`` (default: all),
+    independent of the folder path. Hashing only the robots a dataset or output was made for
+    keeps it valid when a robot is added to the registry."""
+    wanted = None if robots is None else set(robots)
     digest = hashlib.sha256()
     for path in robot_files(robots_dir):
-        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+        if wanted is None or path.stem in wanted:
+            digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()

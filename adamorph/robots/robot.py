@@ -68,11 +68,12 @@ class Robot:
 
     @cached_property
     def default_dof_pos(self) -> np.ndarray:
-        """(N,) nominal pose: the model's zero pose with the file's ``default_dof`` applied."""
+        """(N,) nominal pose: the model's zero pose with the file's ``default_dof`` applied, moved
+        into the joint ranges (iCub's elbows cannot straighten to zero)."""
         q = self.tree.joint_ref.copy()
         for joint, value in self.spec.default_dof.items():
             q[self.joint_names.index(joint)] = value
-        return q
+        return np.clip(q, self.joint_ranges[:, 0], self.joint_ranges[:, 1])
 
     @cached_property
     def sole_frames(self) -> np.ndarray:
@@ -142,7 +143,7 @@ def build_robot(spec: RobotSpec) -> Robot:
         path, base = asset_path(spec)
         package_dirs = {k: base / v for k, v in spec.asset.package_dirs.items()}
         model = cached_compile(path, spec.asset.format, spec.root_body, package_dirs, spec.asset.add_free_joint,
-                               robot_file=spec.source)
+                               robot_file=spec.source, edits=spec.asset.edits)
         tree = tree_from_model(model)
     except (AssetError, KinematicsError) as exc:
         raise spec.error(str(exc)) from exc

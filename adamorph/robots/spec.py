@@ -31,6 +31,31 @@ NETWORK_SOURCES = ("mujoco_menagerie", "robot_descriptions")
 
 
 @dataclass(frozen=True)
+class AddedFrame:
+    """A massless body fixed to ``parent`` (e.g. a z-up foot frame for a model whose ankle link
+    points its z axis down), so robot files can name a frame the model does not have."""
+
+    name: str
+    parent: str
+    position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # in the parent's frame
+    quat_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)  # parent -> frame
+
+
+@dataclass(frozen=True)
+class ModelEdits:
+    """In-memory edits a robot file asks for when its model does not compile or lacks a frame.
+
+    ``min_mass_kg`` / ``min_inertia_kg_m2`` become MuJoCo's ``boundmass`` / ``boundinertia``: some
+    URDFs give moving links zero mass or a non-positive-definite inertia (Romeo's fingers, iCub's
+    ankles), which MuJoCo refuses; adamorph is kinematic, so the bound changes no joint or pose.
+    """
+
+    min_mass_kg: float = 0.0
+    min_inertia_kg_m2: float = 0.0
+    frames: tuple[AddedFrame, ...] = ()
+
+
+@dataclass(frozen=True)
 class AssetSpec:
     package: str  # pip distribution name that ships the file ("" for a plain file)
     path: str  # path inside the distribution's install root, or a file path (relative to the robot file)
@@ -43,6 +68,7 @@ class AssetSpec:
     # attribute ("MJCF_PATH_WITH_HANDS"); an empty entry takes the default.
     remote_name: str = ""
     remote_entry: str = ""
+    edits: ModelEdits = ModelEdits()
 
     @property
     def kind(self) -> str:
@@ -144,9 +170,31 @@ def _parse_asset(asset_t: dict, fail) -> AssetSpec:
     package = str(asset_t.get("package", ""))
     if source == "wheel" and not package:
         raise fail("asset.source 'wheel' needs asset.package (the pip distribution that ships the model)")
+    bounds = {}
+    for key in ("min_mass_kg", "min_inertia_kg_m2"):
+        value = asset_t.get(key, 0.0)
+        if not isinstance(value, (int, float)) or not 0.0 <= float(value) < 1.0:
+            raise fail(f"asset.{key} = {value!r}: expected a small number >= 0 (a lower bound for link masses/inertias)")
+        bounds[key] = float(value)
     return AssetSpec(package=package, path=path, format=fmt, package_dirs=dict(asset_t.get("package_dirs", {})),
                      add_free_joint=bool(asset_t.get("add_free_joint", True)), source=source,
-                     remote_name=remote_name, remote_entry=remote_entry)
+                     remote_name=remote_name, remote_entry=remote_entry,
+                     edits=ModelEdits(frames=_parse_frames(asset_t.get("frames", []), fail), **bounds))
+
+
+def _parse_frames(frames_t: Any, fail) -> tuple[AddedFrame, ...]:
+    if not isinstance(frames_t, list):
+        raise fail("asset.frames must be an array of tables ([[asset.frames]])")
+    frames = []
+    for i, frame in enumerate(frames_t):
+        where = f"asset.frames[{i}]."
+        frames.append(AddedFrame(
+            name=_get(frame, "name", str, where, fail),
+            parent=_get(frame, "parent", str, where, fail),
+            position_m=_vector(frame.get("position_m", [0.0, 0.0, 0.0]), 3, where + "position_m", fail),
+            quat_wxyz=_quat(frame.get("quat_wxyz", [1.0, 0.0, 0.0, 0.0]), where + "quat_wxyz", fail),
+        ))
+    return tuple(frames)
 
 
 def parse_robot_file(path: Path) -> RobotSpec:

@@ -14,13 +14,14 @@ EXPECTED_DOF = {
     "unitree_g1": 29, "unitree_g1_with_hands": 43, "unitree_h1": 19, "booster_t1": 23,
     "berkeley_humanoid": 12, "apptronik_apollo": 32, "robotis_op3": 20, "fourier_gr1t2": 32,
     "fourier_gr2": 29, "fourier_gr3": 31, "pal_talos": 32, "atlas": 25,
+    "ihmc_alexander": 13, "aldebaran_romeo": 55, "icub": 32,
 }  # fmt: skip
 
 
 def test_registry_covers_enough_robots_and_makers():
     specs = load_registry()
-    assert len(specs) >= 12
-    assert len({s.maker for s in specs.values()}) >= 5
+    assert len(specs) >= 15
+    assert len({s.maker for s in specs.values()}) >= 11
     assert set(EXPECTED_DOF) <= set(specs)
 
 
@@ -77,10 +78,15 @@ def test_registry_hash_is_stable_and_content_sensitive(tmp_path):
 
     for path in default_robots_dir().glob("*.toml"):
         shutil.copy(path, tmp_path / path.name)
-    assert registry_hash(tmp_path) == registry_hash() == registry_hash()
+    assert registry_hash(robots_dir=tmp_path) == registry_hash() == registry_hash()
+    pair = ["unitree_g1", "pal_talos"]
+    assert registry_hash(pair, tmp_path) == registry_hash(pair) != registry_hash()
+    (tmp_path / "extra_robot.toml").write_text("# a robot added later\n")
+    assert registry_hash(pair, tmp_path) == registry_hash(pair), "adding a robot keeps other robots' hashes"
     target = tmp_path / "unitree_g1.toml"
     target.write_text(target.read_text() + "\n# edited\n")
-    assert registry_hash(tmp_path) != registry_hash()
+    assert registry_hash(pair, tmp_path) != registry_hash(pair)
+    assert registry_hash(["pal_talos"], tmp_path) == registry_hash(["pal_talos"])
 
 
 def test_knee_points_sit_on_the_knee_axis(robot):
