@@ -68,7 +68,7 @@ def add(model_file: str, name: str, out_dir: Path | None, maker: str, licence: s
     """
     from adamorph.errors import InputError  # noqa: PLC0415
     from adamorph.robots.registry import default_robots_dir  # noqa: PLC0415
-    from adamorph.robots.starter import network_asset, write_starter_robot_file  # noqa: PLC0415
+    from adamorph.robots.add_robot import network_asset, write_starter_robot_file  # noqa: PLC0415
 
     model: Path | str = model_file
     if network_asset(model_file) is None:

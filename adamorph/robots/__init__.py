@@ -10,7 +10,7 @@ _HOME = {
     "FKResult": "kinematics", "forward_kinematics": "kinematics", "forward_kinematics_full": "kinematics",
     "jacobians": "kinematics", "get_robot": "registry", "load_registry": "registry",
     "load_robot_file": "registry", "registry_hash": "registry", "Robot": "robot", "RobotSpec": "spec",
-    "RobotSpecError": "spec", "write_starter_robot_file": "starter",
+    "RobotSpecError": "spec", "write_starter_robot_file": "add_robot",
 }
 
 __all__ = sorted(_HOME)

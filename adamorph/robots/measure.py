@@ -1,6 +1,6 @@
 """Measurements of a robot at its zero pose: size, foot contacts, rest offsets, segment scales.
 
-Used to fill robot files (starter writer) and to report height. The zero pose puts the root at the
+Used to fill robot files (robot_toml.py) and to report height. The zero pose puts the root at the
 origin with identity rotation and every dof at its reference value.
 """
 

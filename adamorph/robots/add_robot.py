@@ -1,83 +1,24 @@
-"""``robots add FILE --name NAME``: guess a body map from body names and write a starter file.
+"""``robots add FILE --name NAME``: guess a body map (``map_guess``), compose the robot file
+(``robot_toml``) and write it as a starter file once it loads.
 
-The guess is a starting point to edit, not a finished map: names like hip/knee/ankle/shoulder/
-elbow/wrist/pelvis/torso/head with left/right markers (left_, l_, _l, Left, ...) are matched along
-the kinematic tree; the file is validated by loading it before it is returned.
+The guess is a starting point to review, not a finished map; the file is validated by loading it
+before it is put in place.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
-import re
 import tempfile
 from pathlib import Path
 
 from adamorph.errors import InputError
 from adamorph.robots.assets import compile_model, fetch_network_model, guess_format
-from adamorph.robots.draft import draft_robot_toml
+from adamorph.robots.map_guess import guess_body_map
+from adamorph.robots.robot_toml import compose_robot_toml
 from adamorph.robots.registry import default_robots_dir, load_robot_file
 from adamorph.robots.spec import NETWORK_SOURCES, AssetSpec, RobotSpecError
-from adamorph.robots.tree import KinematicTree, tree_from_model
-
-# Keywords per SMPL part, in priority order; "first" picks the body nearest the root among the
-# matches (joint centre of a multi-link joint), "last" the deepest (the distal link).
-PART_KEYWORDS: dict[str, tuple[tuple[str, ...], str]] = {
-    "hip": (("hip", "thigh", "uglut"), "first"),
-    "knee": (("knee", "shank", "shin", "calf", "kfe"), "first"),
-    "ankle": (("ankle", "ank", "talus", "foot", "faa"), "last"),
-    "shoulder": (("shoulder", "sho", "upper_arm", "clav"), "first"),
-    "elbow": (("elbow", "lower_arm", "forearm", "el"), "first"),
-    "wrist": (("wrist", "hand", "wr"), "last"),
-}
-CENTRE_KEYWORDS: dict[str, tuple[str, ...]] = {
-    "spine3": ("torso", "chest", "trunk", "utorso"),
-    "head": ("head", "neck"),
-}
-def _tokens(name: str) -> list[str]:
-    return [t for t in re.split(r"[_\W\d]+", name.lower()) if t]
-
-
-def body_side(name: str) -> str | None:
-    """'left'/'right' from markers such as left_, l_, _L, Left, or None for the centre."""
-    tokens = _tokens(name)
-    if "left" in tokens or "l" in tokens or name.lower().endswith("left"):
-        return "left"
-    if "right" in tokens or "r" in tokens or name.lower().endswith("right"):
-        return "right"
-    return None
-
-
-def _matches(name: str, keywords: tuple[str, ...]) -> bool:
-    low, tokens = name.lower(), _tokens(name)
-    return any((kw in tokens) if len(kw) <= 3 else (kw in low) for kw in keywords)
-
-
-def guess_body_map(tree: KinematicTree) -> tuple[dict[str, str], dict[str, str]]:
-    """(SMPL joint -> body, side -> foot body) from body names; the root body is the pelvis."""
-    names = tree.body_names
-    body_map = {"pelvis": names[tree.root_body]}
-    feet: dict[str, str] = {}
-    for side in ("left", "right"):
-        sided = [b for b in range(1, tree.nbody) if body_side(names[b]) == side]
-        for part, (keywords, pick) in PART_KEYWORDS.items():
-            hits = next(([b for b in sided if _matches(names[b], (kw,))] for kw in keywords
-                         if any(_matches(names[b], (kw,)) for b in sided)), [])
-            if hits:
-                body_map[f"{side}_{part}"] = names[hits[0] if pick == "first" else hits[-1]]
-        foot = body_map.get(f"{side}_ankle")
-        if foot is None:  # deepest body on that side below the hip
-            leg = [b for b in sided if b > tree.body_id(body_map.get(f"{side}_hip", names[sided[0]]))] if sided else []
-            foot = names[leg[-1]] if leg else None
-        if foot is None:
-            raise RobotSpecError(f"cannot guess a {side} foot body from the body names")
-        feet[side] = foot
-    centre = [b for b in range(1, tree.nbody) if body_side(names[b]) is None and b != tree.root_body]
-    for joint, keywords in CENTRE_KEYWORDS.items():
-        hits = [b for b in centre if _matches(names[b], keywords)]
-        if hits:
-            body_map[joint] = names[hits[-1]]
-    return body_map, feet
+from adamorph.robots.tree import tree_from_model
 
 
 def _root_body_name(model_path: Path, fmt: str) -> str:
@@ -133,14 +74,14 @@ def write_starter_robot_file(
     try:
         root = _root_body_name(model_path, fmt)
         model = compile_model(model_path, fmt, root)
-        body_map, feet = guess_body_map(tree_from_model(model))
+        body_map, feet = guess_body_map(model, tree_from_model(model))
     except InputError as exc:  # name the user's file in every message
         if str(exc).startswith((str(given), str(model_path))):
             raise
         raise RobotSpecError(f"{given}: {exc} (write the robot file by hand: see robots/README.md)") from None
     asset = asset or AssetSpec(package="", path=str(model_path), format=fmt)
-    text = draft_robot_toml(name, model, asset, root, body_map, feet, maker, licence,
-                            description=f"starter file from {given if asset.kind != 'file' else model_path.name}")
+    text = compose_robot_toml(name, model, asset, root, body_map, feet, maker, licence,
+                             description=f"starter file from {given if asset.kind != 'file' else model_path.name}")
     path = out_dir / f"{name}.toml"
     created = not out_dir.exists()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -167,7 +108,7 @@ def _validate_and_place(text: str, path: Path) -> None:
     # Validate in a scratch folder under the same name (the loader checks name == file stem),
     # then rename into place: a guess that does not load never leaves a file behind.
     with tempfile.TemporaryDirectory(dir=out_dir, prefix=".starter-") as scratch:
-        draft = Path(scratch) / path.name
-        draft.write_text(text)
-        load_robot_file(draft)  # raises RobotSpecError if the guess does not load
-        os.replace(draft, path)
+        candidate = Path(scratch) / path.name
+        candidate.write_text(text)
+        load_robot_file(candidate)  # raises RobotSpecError if the guess does not load
+        os.replace(candidate, path)

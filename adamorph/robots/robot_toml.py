@@ -73,7 +73,7 @@ def _asset_lines(asset: AssetSpec) -> list[str]:
     return [f"package = {json.dumps(asset.package)}", f"path = {json.dumps(asset.path)}"]
 
 
-def draft_robot_toml(
+def compose_robot_toml(
     name: str,
     model: mujoco.MjModel,
     asset: AssetSpec,
