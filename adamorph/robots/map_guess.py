@@ -197,18 +197,25 @@ def _limb_parts(shape: _Shape, limb: Limb, kind: str, lateral: np.ndarray) -> di
     middle, site = _middle_joint(shape, limb, kind, lateral)
     joints = limb.joints
     centre = shape.pivot(joints[:site], lateral)
-    segment = np.linalg.norm(shape.anchor[joints[middle]] - centre)
+    # A middle joint close to the root (T1's elbow pitch, 6 cm out) must not make every link look far.
+    segment = max(np.linalg.norm(shape.anchor[joints[middle]] - centre),
+                  np.linalg.norm(shape.end_point(limb) - centre) / 3)
     forward = np.cross(lateral, UP)
     middle_body = int(shape.tree.joint_body[joints[middle]])
     above = limb.bodies[: limb.bodies.index(middle_body)]
     candidates = [b for b in above if shape.moving[b]]
+    end = middle_body
+    for b in limb.bodies[limb.bodies.index(middle_body) + 1:]:
+        if not shape.moving[b] and (shape.model.body_mass[b] > 1e-3 or shape.model.body_geomnum[b] > 0):
+            break  # a rigid tool or sensor (TALOS's wrist force sensor): joints below it are the gripper's
+        end = b if shape.moving[b] else end
     near = [b for b in candidates
             if np.linalg.norm(shape.pos[b] - centre) <= ROOT_REACH * segment
             and abs((shape.pos[b] - centre) @ forward) <= ROOT_FORE_AFT * segment]
     root = near[0] if near else min(candidates, key=lambda b: np.linalg.norm(shape.pos[b] - centre))
     parts = {names[0]: root, names[1]: middle_body}
-    if middle < len(joints) - 1:  # a joint below the middle one: the limb has an ankle/wrist
-        parts[names[2]] = shape.same_origin_swap(limb.end, prefer_up=kind == "legs")
+    if end != middle_body:  # a joint below the middle one: the limb has an ankle/wrist
+        parts[names[2]] = shape.same_origin_swap(end, prefer_up=kind == "legs")
     return parts
 
 
@@ -262,7 +269,9 @@ def guess_body_map(model: mujoco.MjModel, tree: KinematicTree) -> tuple[dict[str
             raise RobotSpecError(f"the {side} leg has {len(leg.joints)} hinge joints: cannot tell hip, knee and ankle")
         parts = _limb_parts(shape, leg, "legs", lateral)
         body_map.update({f"{side}_{p}": names[b] for p, b in parts.items()})
-        feet[side] = names[parts.get("ankle", leg.end)]
+        if "ankle" not in parts:
+            raise RobotSpecError(f"the {side} leg has no joint below the knee: cannot find its foot")
+        feet[side] = names[parts["ankle"]]
 
     in_legs = set(subtree(tree, legs[0].bodies[0])) | set(subtree(tree, legs[1].bodies[0]))
     upper = [b for b in leaves if b not in in_legs]

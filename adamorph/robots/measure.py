@@ -40,10 +40,12 @@ def geom_corners(model: mujoco.MjModel, tree: KinematicTree, body_ids: np.ndarra
 
 
 def standing_height(model: mujoco.MjModel, tree: KinematicTree, foot_ids: np.ndarray, foot_points: np.ndarray) -> float:
-    """Top of all geoms minus the lowest foot contact point, at the zero pose (metres)."""
+    """Top of all geoms (of the body origins in a model without geoms) minus the lowest foot
+    contact point, at the zero pose (metres)."""
     pos, rot = zero_pose(tree)
     lowest = min(float((pos[b] + rot[b] @ p)[2]) for b, pts in zip(foot_ids, foot_points) for p in pts)
-    return float(geom_corners(model, tree)[:, 2].max() - lowest)
+    corners = geom_corners(model, tree)
+    return float((corners if corners.size else pos)[:, 2].max() - lowest)
 
 
 def subtree(tree: KinematicTree, body: int) -> np.ndarray:

@@ -14,7 +14,7 @@ import numpy as np
 from adamorph.motion.skeleton import JOINT_INDEX, SMPL_BODY_JOINTS, load_embedded_body_model
 from adamorph.robots.measure import ARM_SEGMENTS, arm_rest_offset, facing_frame, foot_contacts, rest_offset, zero_pose
 from adamorph.robots.spec import AssetSpec
-from adamorph.robots.tree import tree_from_model
+from adamorph.robots.tree import KinematicTree, tree_from_model
 
 # (position weight, orientation weight): end effectors and the pelvis matter most for position,
 # the pelvis/torso/feet for orientation (balance and facing).
@@ -30,30 +30,45 @@ DEFAULT_WEIGHTS: dict[str, tuple[float, float]] = {
 
 
 def _length(points: dict[str, np.ndarray], chain: tuple[str, ...]) -> float | None:
+    """Length of the polyline through ``chain``; None if a joint is missing or two coincide
+    (H1's wrist mapped onto its elbow link)."""
     if not all(c in points for c in chain):
         return None
-    return float(sum(np.linalg.norm(points[a] - points[b]) for a, b in zip(chain, chain[1:])))
+    parts = [float(np.linalg.norm(points[a] - points[b])) for a, b in zip(chain, chain[1:])]
+    return sum(parts) if min(parts) > 1e-6 else None
 
 
-def segment_scales(robot_points: dict[str, np.ndarray], up_axis: int = 2) -> dict[str, float]:
-    """Robot/SMPL-neutral length ratios for legs, torso (pelvis->shoulders height) and arms."""
+def joint_centre(tree: KinematicTree, body_pos: np.ndarray, body_rot: np.ndarray, body: int) -> np.ndarray:
+    """World point (zero pose) where ``body``'s own joint sits, or its origin if it has none."""
+    joints = tree.body_joints[body]
+    if not joints:
+        return body_pos[body]
+    return body_pos[body] + body_rot[body] @ tree.joint_anchor[joints[0]]
+
+
+def segment_length_ratios(centres: dict[str, np.ndarray]) -> dict[str, float]:
+    """Robot/SMPL-neutral length ratios for legs (hip-knee-ankle), arms (shoulder-elbow-wrist)
+    and torso (hip joints -> shoulder joints, height), from the joint centres of mapped joints.
+
+    Joint centres, not body origins: a link origin can sit far from its joint (TALOS's base_link
+    27 cm above the hips, Alexander's hip-roll link 16 cm behind the hip). A segment the robot
+    lacks takes the mean of the limbs' ratios."""
     rest = load_embedded_body_model().rest_joints(np.zeros(10))
     human = {j: rest[JOINT_INDEX[j]] for j in SMPL_BODY_JOINTS}
     ratios: dict[str, list[float]] = {"legs": [], "torso": [], "arms": []}
     for side in ("left", "right"):
         for seg, chain in (("legs", ("hip", "knee", "ankle")), ("arms", ("shoulder", "elbow", "wrist"))):
             names = tuple(f"{side}_{c}" for c in chain)
-            r, h = _length(robot_points, names), _length(human, names)
+            r, h = _length(centres, names), _length(human, names)
             if r and h:
                 ratios[seg].append(r / h)
-    ends = [j for j in ("left_shoulder", "right_shoulder") if j in robot_points] or [
-        j for j in ("spine3", "neck", "head") if j in robot_points
-    ][:1]
-    if ends:
-        r = np.mean([robot_points[j][up_axis] for j in ends]) - robot_points["pelvis"][up_axis]
-        h = np.mean([human[j][1] for j in ends]) - human["pelvis"][1]  # SMPL y is up
-        ratios["torso"].append(float(r / h))
-    fallback = float(np.mean(ratios["legs"] + ratios["arms"])) if ratios["legs"] + ratios["arms"] else 1.0
+    hips, shoulders = ("left_hip", "right_hip"), ("left_shoulder", "right_shoulder")
+    if all(j in centres for j in hips + shoulders):
+        height = lambda points, joints, up: float(np.mean([points[j][up] for j in joints]))  # noqa: E731
+        robot_torso = height(centres, shoulders, 2) - height(centres, hips, 2)
+        ratios["torso"].append(robot_torso / (height(human, shoulders, 1) - height(human, hips, 1)))  # SMPL y is up
+    measured = ratios["legs"] + ratios["arms"]
+    fallback = float(np.mean(measured)) if measured else 1.0
     return {k: round(float(np.mean(v)) if v else fallback, 4) for k, v in ratios.items()}
 
 
@@ -92,6 +107,7 @@ def compose_robot_toml(
         raise ValueError(f"{name}: bodies not in model: {', '.join(missing)}")
     pos, rot = zero_pose(tree)
     points = {j: pos[tree.body_id(b)] for j, b in body_map.items()}
+    centres = {j: joint_centre(tree, pos, rot, tree.body_id(b)) for j, b in body_map.items()}
     dof_ids = [model.joint(n).id for n in tree.joint_names]
     ranges = np.where(model.jnt_limited[dof_ids].astype(bool)[:, None], model.jnt_range[dof_ids], [-np.inf, np.inf])
     if "left_hip" in points and "right_hip" in points:
@@ -115,7 +131,7 @@ def compose_robot_toml(
     if asset.package_dirs:
         dirs = ", ".join(f"{json.dumps(k)} = {json.dumps(v)}" for k, v in asset.package_dirs.items())
         lines.append(f"package_dirs = {{ {dirs} }}")
-    scale = segment_scales(points)
+    scale = segment_length_ratios(centres)
     lines += ["", "[scale]  # robot / SMPL-neutral segment length"]
     lines += [f"{k} = {v}" for k, v in scale.items()]
     for side in ("left", "right"):
