@@ -242,7 +242,7 @@ def guess_body_map(model: mujoco.MjModel, tree: KinematicTree) -> tuple[dict[str
     names = tree.body_names
     leaves = shape.moving_leaves()
     if len(leaves) < 2:
-        raise RobotSpecError("fewer than two jointed chains: cannot find two legs")
+        raise RobotSpecError("cannot guess a foot body: the model has fewer than two jointed chains (legs)")
     low = sorted(leaves, key=lambda b: shape.pos[b][2])
     first = low[0]
     top = max(shape.pos[b][2] for b in range(1, tree.nbody))
@@ -254,7 +254,7 @@ def guess_body_map(model: mujoco.MjModel, tree: KinematicTree) -> tuple[dict[str
 
     second = next((b for b in low[1:] if leg_partner(b)), None)
     if second is None:
-        raise RobotSpecError("cannot find two legs (two low chains that meet above the feet)")
+        raise RobotSpecError("cannot guess a foot body: no two low jointed chains (legs) meet well above the feet")
     hub = shape.common_ancestor(first, second)
     pelvis = shape.rigid_top(hub)
     legs = _sides(shape, shape.limb(hub, first), shape.limb(hub, second), None)
