@@ -53,8 +53,10 @@ def robots(ctx: click.Context, as_json: bool) -> None:
 def add(model_file: str, name: str, out_dir: Path | None, maker: str, licence: str, force: bool) -> None:
     """Write and validate a starter robot file from your own MJCF or URDF.
 
-    The body map is guessed from body names (pelvis/torso, hip/knee/ankle, shoulder/elbow/wrist,
-    left/right); review weights, scales and rest offsets in the written file.
+    The body map is guessed from the kinematic tree: the two lowest chains are the legs, the two
+    reaching furthest sideways the arms, knees and elbows are found by where their joints sit
+    (names break ties and tell left from right). Review the map, weights, scales and rest
+    offsets in the written file.
 
     MODEL_FILE may also name a model of the optional network sources, which download it on first
     use (pip install mujoco-menagerie / robot_descriptions; a network is needed once):
