@@ -170,15 +170,13 @@ class _Shape:
 
 
 def _middle_joint(shape: _Shape, limb: Limb, kind: str, lateral: np.ndarray) -> tuple[int, int]:
-    """Indices into ``limb.joints`` of the knee or elbow and of the first joint at its site."""
+    """Indices into ``limb.joints`` (two or more) of the knee or elbow and of the first joint at its site."""
     joints, end = limb.joints, shape.end_point(limb)
     scores = {}
     for i in range(1, len(joints)):
         centre = shape.pivot(joints[:i], lateral)
         here = shape.anchor[joints[i]]
         scores[i] = min(np.linalg.norm(here - centre), np.linalg.norm(end - here))
-    if not scores:
-        raise ValueError("one joint")
     named = [i for i in scores if any(_name_matches(n, MIDDLE_KEYWORDS[kind]) for n in
                                       (shape.tree.joint_names[joints[i]], shape.tree.body_names[shape.tree.joint_body[joints[i]]]))]
     reach = np.linalg.norm(end - shape.anchor[joints[0]])
@@ -203,7 +201,7 @@ def _limb_parts(shape: _Shape, limb: Limb, kind: str, lateral: np.ndarray) -> di
     forward = np.cross(lateral, UP)
     middle_body = int(shape.tree.joint_body[joints[middle]])
     above = limb.bodies[: limb.bodies.index(middle_body)]
-    candidates = [b for b in above if shape.moving[b]]
+    candidates = [b for b in above if shape.moving[b]] or [middle_body]  # all on one multi-joint body
     end = middle_body
     for b in limb.bodies[limb.bodies.index(middle_body) + 1:]:
         if not shape.moving[b] and (shape.model.body_mass[b] > 1e-3 or shape.model.body_geomnum[b] > 0):
