@@ -53,8 +53,10 @@ def robots(ctx: click.Context, as_json: bool) -> None:
 def add(model_file: str, name: str, out_dir: Path | None, maker: str, licence: str, force: bool) -> None:
     """Write and validate a starter robot file from your own MJCF or URDF.
 
-    The body map is guessed from body names (pelvis/torso, hip/knee/ankle, shoulder/elbow/wrist,
-    left/right); review weights, scales and rest offsets in the written file.
+    The body map is guessed from the kinematic tree: the two lowest chains are the legs, the two
+    reaching furthest sideways the arms, knees and elbows are found by where their joints sit
+    (names break ties and tell left from right). Review the map, weights, scales and rest
+    offsets in the written file.
 
     MODEL_FILE may also name a model of the optional network sources, which download it on first
     use (pip install mujoco-menagerie / robot_descriptions; a network is needed once):
@@ -68,7 +70,7 @@ def add(model_file: str, name: str, out_dir: Path | None, maker: str, licence: s
     """
     from adamorph.errors import InputError  # noqa: PLC0415
     from adamorph.robots.registry import default_robots_dir  # noqa: PLC0415
-    from adamorph.robots.starter import network_asset, write_starter_robot_file  # noqa: PLC0415
+    from adamorph.robots.add_robot import network_asset, write_starter_robot_file  # noqa: PLC0415
 
     model: Path | str = model_file
     if network_asset(model_file) is None:
