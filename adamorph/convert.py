@@ -9,11 +9,11 @@ from pathlib import Path
 
 from adamorph import __version__
 from adamorph.errors import InputError, describe_os_error
-from adamorph.io.atomic import WorkerPool
 from adamorph.motion.clip import HumanClip
 from adamorph.motion.features import compute_features
 from adamorph.motion.load import LoadOptions, load_motion
 from adamorph.motion.skeleton import joint_positions as skeleton_joint_positions
+from adamorph.worker_pool import WorkerPool
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""Retargeting quality: the paper's two consistency figures and the standard physical checks.
+"""The metrics of one retargeted trajectory: the paper's two consistency figures and physical checks.
 
 Paper (Sec. IV-E): Pearson correlation (PCC) of root speed, human vs robot, and of whole-body
 activity: the human's mean joint angular speed vs the robot's mean |dq/dt|. Plus: keypoint error

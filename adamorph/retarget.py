@@ -390,7 +390,7 @@ def retarget_files(jobs: list[RetargetJob], checkpoint: Checkpoint, robots: list
     model and robots are loaded once here and inherited by the workers."""
     import os  # noqa: PLC0415
 
-    from adamorph.io.atomic import WorkerPool  # noqa: PLC0415
+    from adamorph.worker_pool import WorkerPool  # noqa: PLC0415
 
     global _WORKER_MODEL
     _WORKER_MODEL = (checkpoint, robots)

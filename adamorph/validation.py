@@ -2,7 +2,7 @@
 
 For every validation clip of a dataset, the model's trajectory (``model.infer``, started from the
 teacher's first root pose so positions are comparable) and the teacher's label are scored the same
-way (``quality.score_trajectories``: root-speed and activity PCCs, keypoint error, limits, skating,
+way (``scoring.score_trajectories``: root-speed and activity PCCs, keypoint error, limits, skating,
 penetration), plus the model's joint RMSE against the teacher. ``compare`` gives per-robot medians
 of both side by side; ``ModelValidator`` plugs that into training (``Trainer.run(validate=...)``).
 """
@@ -18,7 +18,7 @@ from adamorph import geometry as geo
 from adamorph.model.checkpoint import Checkpoint
 from adamorph.model.infer import StartPose, retarget_clip
 from adamorph.motion.clip import HumanClip
-from adamorph.quality import score_trajectories
+from adamorph.scoring import score_trajectories
 from adamorph.robots.trajectory import RobotTrajectory
 
 FIGURES = ("root_speed_pcc", "root_speed_pcc_raw", "activity_pcc", "activity_pcc_raw", "keypoint_error_mm",

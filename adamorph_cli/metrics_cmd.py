@@ -48,7 +48,7 @@ def metrics(files: tuple[Path, ...], robot_names: tuple[str, ...], human_path: P
     from adamorph.io.atomic import atomic_output, refuse_overwriting_inputs  # noqa: PLC0415 - heavy imports after --help
     from adamorph.motion.load import load_human  # noqa: PLC0415
     from adamorph.motion.load import LoadOptions  # noqa: PLC0415
-    from adamorph.quality import DatasetQualityReport, reports_json, score_dataset, score_file, summary_row  # noqa: PLC0415
+    from adamorph.scoring import DatasetQualityReport, reports_json, score_dataset, score_file, summary_row  # noqa: PLC0415
 
     if plot_path is not None and len(files) != 1:
         raise InputError(f"{plot_path}: --plot draws one file's robots; give exactly one FILE (got {len(files)})")

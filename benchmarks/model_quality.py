@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from adamorph.model.checkpoint import load_checkpoint
-from adamorph.quality import score_trajectories
+from adamorph.scoring import score_trajectories
 from adamorph.validation import FIGURES, load_labelled_clips, medians, score_model
 
 COLUMNS = [("root_speed_pcc", "root PCC"), ("activity_pcc", "act PCC"), ("activity_pcc_raw", "act raw"),

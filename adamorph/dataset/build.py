@@ -27,8 +27,9 @@ from adamorph.dataset.format import (
     read_settings,
 )
 from adamorph.errors import InputError, describe_os_error
-from adamorph.io.atomic import WorkerPool, atomic_output
+from adamorph.io.atomic import atomic_output
 from adamorph.motion.load import LoadOptions, find_motion_files
+from adamorph.worker_pool import WorkerPool
 
 _TEMP_FILE = re.compile(r"^\..+\.[0-9a-f]{12}\.tmp")  # adamorph.io.atomic's temp names
 

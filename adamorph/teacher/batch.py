@@ -6,13 +6,13 @@ import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from adamorph.io.atomic import WorkerPool
 from adamorph.motion.clip import HumanClip
 from adamorph.robots.registry import get_robot, load_registry
 from adamorph.robots.spec import RobotSpecError
 from adamorph.robots.trajectory import RobotTrajectory
 from adamorph.teacher.solver import TeacherConfig, TeacherSolver, warm_up
 from adamorph.teacher.targets import TeacherTargets, build_targets
+from adamorph.worker_pool import WorkerPool
 
 
 def resolve_robot_names(requested: Iterable[str]) -> list[str]:

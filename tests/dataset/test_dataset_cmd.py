@@ -35,7 +35,7 @@ def test_build_info_and_resume(tmp_path: Path, monkeypatch) -> None:
     assert "median over 2 clips" in stdout and "robotis_op3" in stdout
     saved = json.loads((tmp_path / "m.json").read_text())["files"][0]
     assert set(saved["clips"]) == {"bandai_bye_normal", "bandai_raise_both_hands_elderly"}
-    from adamorph.quality import score_file
+    from adamorph.scoring import score_file
 
     direct = score_file(out / "clips" / "bandai_raise_both_hands_elderly.h5", self_collision=False).metrics["robotis_op3"]
     assert saved["clips"]["bandai_raise_both_hands_elderly"]["robotis_op3"]["keypoint_error_mm"] == direct["keypoint_error_mm"]

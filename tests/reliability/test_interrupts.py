@@ -115,7 +115,7 @@ def test_sigint_real_convert(tmp_path):
 
 def test_sigint_to_the_parent_of_convert_workers_leaves_no_temp_file(tmp_path, good_files):
     """Only the parent gets SIGINT; the pool then ends its workers with SIGTERM, which must still
-    unwind the worker's half-written output (adamorph.io.atomic.WorkerPool)."""
+    unwind the worker's half-written output (adamorph.worker_pool.WorkerPool)."""
     source = tmp_path / "in"
     source.mkdir()
     for k in range(4):
@@ -138,7 +138,7 @@ def test_sigint_to_the_parent_of_convert_workers_leaves_no_temp_file(tmp_path, g
 _SIDE_THREAD_SCENARIO = """
 import os, signal, threading, time
 from pathlib import Path
-from adamorph.io.atomic import WorkerPool
+from adamorph.worker_pool import WorkerPool
 
 def task(k):
     threading.Thread(target=time.sleep, args=(60,), daemon=True).start()
@@ -194,7 +194,7 @@ def _raises_on_sigterm(_: int) -> str:
 
 def test_sigterm_during_a_task_unwinds_it():
     """...while a task runs, SIGTERM still raises SystemExit, which removes a half-written output."""
-    from adamorph.io.atomic import WorkerPool
+    from adamorph.worker_pool import WorkerPool
 
     with WorkerPool(1) as pool:
         assert list(pool.imap_unordered(_raises_on_sigterm, [0])) == ["unwound"]

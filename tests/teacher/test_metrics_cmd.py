@@ -10,7 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from adamorph.io.hdf5 import read_robot_h5, write_robot_h5
-from adamorph.quality import score_file
+from adamorph.scoring import score_file
 from tests.conftest import RUN
 
 ROBOTS = "unitree_g1,fourier_gr2"

@@ -1,4 +1,4 @@
-"""Quality reports of robot motion files: every metric of ``adamorph.metrics``, per robot,
+"""Scoring of robot motion files and datasets: every metric of ``adamorph.metrics``, per robot,
 recomputed from the trajectories and the human clip they retarget (``adamorph metrics``).
 
 Nothing stored in the file is trusted: keypoint errors are measured again against the scaled
