@@ -18,6 +18,8 @@ from reliability_helpers import (clean_error_problems, commands_for, fresh_dir, 
                                  snapshot, temp_files)
 
 TALLY: Counter = Counter()  # (command, "tried" | "clean" | "succeeded") -> count, for the summary
+KINDS = ("bvh", "npz", "mcap", "h5", "model", "ckpt")
+KINDS_RUN: set[str] = set()
 
 
 def check_success(command: str, out: Path) -> list[str]:
@@ -62,7 +64,7 @@ def run_case(case, source: Path, command: str, args: list, out: Path) -> list[st
     return problems
 
 
-@pytest.mark.parametrize("kind", ["bvh", "npz", "mcap", "h5", "model", "ckpt"])
+@pytest.mark.parametrize("kind", KINDS)
 def test_corpus_gives_clean_errors(corpus, tmp_path, kind):
     directory, cases = corpus
     failures = []
@@ -72,6 +74,7 @@ def test_corpus_gives_clean_errors(corpus, tmp_path, kind):
             fresh_dir(tmp_path / "out")
             for problem in run_case(case, source, command, args, tmp_path / "out"):
                 failures.append(f"{case.name} [{command}]: {problem}")
+    KINDS_RUN.add(kind)
     assert not temp_files(directory)
     assert not failures, "\n".join(failures)
 
@@ -84,12 +87,23 @@ def test_corpus_is_big_enough(corpus):
     assert kinds["h5"] >= 5 and kinds["ckpt"] >= 5
 
 
-def test_write_tally(request):
-    """Write the per-command counts where ADAMORPH_RELIABILITY_TALLY says (used for reports)."""
+def test_tally_covers_every_command(corpus, tmp_path):
+    """After the corpus run: each command ran on every file it reads, every run ended in a clean
+    error or a tolerated success, and each command refused at least one file cleanly (tolerated
+    successes alone would leave its error path untested). The counts go to the JSON file
+    ADAMORPH_RELIABILITY_TALLY names, if set."""
+    if KINDS_RUN != set(KINDS):
+        pytest.skip("needs test_corpus_gives_clean_errors for every kind in the same session")
+    directory, cases = corpus
+    expected = Counter(command for case in cases for command in commands_for(case, directory / case.file, tmp_path))
+    table = {command: {what: TALLY[(command, what)] for what in ("tried", "clean", "succeeded")}
+             for command in sorted(expected)}
+    assert {command: counts["tried"] for command, counts in table.items()} == dict(expected)
+    unaccounted = {command: counts for command, counts in table.items()
+                   if counts["clean"] + counts["succeeded"] != counts["tried"]}
+    assert not unaccounted, unaccounted
+    never_refused = [command for command, counts in table.items() if counts["clean"] == 0]
+    assert not never_refused, table
     target = os.environ.get("ADAMORPH_RELIABILITY_TALLY")
-    if not target or not TALLY:
-        pytest.skip("set ADAMORPH_RELIABILITY_TALLY=FILE to record the corpus counts")
-    table: dict[str, dict[str, int]] = {}
-    for (command, what), count in TALLY.items():
-        table.setdefault(command, {})[what] = count
-    Path(target).write_text(json.dumps(table, indent=1, sort_keys=True))
+    if target:
+        Path(target).write_text(json.dumps(table, indent=1, sort_keys=True))

@@ -313,19 +313,28 @@ def walk():
     return load_motion(WALK_NORMAL)
 
 
-@pytest.mark.parametrize("name", ["unitree_g1", "booster_t1", "fourier_gr1t2"])
+# docs/teacher.md's walk table: keypoint error mm, activity PCC, planted-foot skating m/s.
+DOCUMENTED_WALK = {"unitree_g1": (9.8, 0.908, 0.007), "booster_t1": (11.2, 0.891, 0.008),
+                   "fourier_gr1t2": (12.8, 0.910, 0.014)}
+
+
+@pytest.mark.parametrize("name", sorted(DOCUMENTED_WALK))
 def test_real_walk_quality(walk, name):
+    """The documented walk figures hold within 1.5x (errors; the shortfall from 1 for activity PCC),
+    and the README's claims: root-speed PCC >= 0.993, no foot point below the floor, no limit hit."""
     robot = get_robot(name)
     targets = build_targets(walk, robot)
     traj = TeacherSolver(robot).solve(targets)
     metrics = evaluate(walk, robot, traj, targets.planted_points(), check_self_collision=False)
     # The solver keeps the per-frame errors of the last accepted state's evaluation.
     np.testing.assert_allclose(traj.keypoint_error_m, keypoint_error(robot, traj, targets.positions), atol=1e-9)
+    keypoint_mm, activity, skate = DOCUMENTED_WALK[name]
     assert metrics["limit_violations"] == 0
-    assert metrics["keypoint_error_mm"] < 70
-    assert metrics["root_speed_pcc"] > 0.95
-    assert metrics["penetration_mm"] < 10
-    assert metrics["foot_skate_mps"] < 0.08
+    assert metrics["keypoint_error_mm"] < 1.5 * keypoint_mm, metrics
+    assert metrics["activity_pcc"] > 1 - 1.5 * (1 - activity), metrics
+    assert metrics["foot_skate_mps"] < 1.5 * skate, metrics
+    assert metrics["root_speed_pcc"] >= 0.993, metrics
+    assert metrics["penetration_mm"] < 0.05, metrics  # the table's 0.0
     assert targets.contacts.mean(axis=0).min() > 0.3  # walking: each foot planted a good part of the time
 
 
