@@ -1,4 +1,5 @@
-"""Per-frame message tables for the project's MCAP topics (see ``wire`` for why hand-written).
+"""Per-frame message tables for the project's MCAP topics (see ``wire`` for why hand-written
+and the measured ratio).
 
 Each function returns a ``FrameTable`` with one row per frame that decodes, with the official
 protobuf classes, to exactly that frame's message. Rows are fixed-layout within a batch

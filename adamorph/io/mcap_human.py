@@ -112,9 +112,6 @@ def frame_transforms_schema() -> bytes:
     return build_file_descriptor_set(FrameTransforms).SerializeToString()
 
 
-_frame_transforms_schema = frame_transforms_schema  # old name (benchmarks/mcap_write.py)
-
-
 class HumanStream:
     """The human topics of one clip as a ``FrameStream`` (skeleton once; pose, features, /tf per frame)."""
 

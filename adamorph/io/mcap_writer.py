@@ -1,26 +1,25 @@
 """A chunked MCAP writer that takes whole batches of frames as byte tables.
 
-Why not ``mcap.writer.Writer``: it costs ~4 us per ``add_message`` (Python record objects, one
-``Message`` per call, single-threaded zstd), i.e. ~12 us per frame for our three per-frame topics
-before compression, which alone caps ``convert`` below the 50k frames/s target. Here the Message
-records of a batch are rows of the same ``FrameTable`` as the protobuf payloads (a fixed 31-byte
-record header per message, built with numpy), chunks are cut at row boundaries and compressed on a
-thread pool (zstandard releases the GIL), and Message Index records are numpy arrays. Everything
-else (header, schema/channel/metadata records, summary, footer) is described with the ``mcap``
-package's own record classes, so the file layout follows the library's; their bytes are the
-package's too, kept once per process for the records every file repeats and packed directly
-for the per-file index ones (~0.35 -> ~0.13 ms of fixed cost per file, measured).
+Why not ``mcap.writer.Writer``: handed the same payloads one ``add_message`` per message (a Python
+record object each, ~27 messages per frame with 12 robots) and compressing at zstd level 3 (it
+takes no level), it needs 1.8-1.9x this writer's time for a 12-robot ``retarget`` output and
+3.4x for ``convert``'s human-only files (``benchmarks/mcap_write.py``, this 2-core VM). Here the
+Message records of a batch are rows of the same ``FrameTable`` as the protobuf payloads (a fixed
+31-byte record header per message, built with numpy), chunks are cut at row boundaries, and
+Message Index records are numpy arrays. Everything else (header, schema/channel/metadata records,
+summary, footer) is described with the ``mcap`` package's own record classes, so the file layout
+follows the library's; their bytes are the package's too, kept once per process for the records
+every file repeats and packed directly for the per-file index ones (~0.35 -> ~0.13 ms of fixed
+cost per file, measured).
 """
 
 from __future__ import annotations
 
 import struct
-import os
 import threading
 import zlib
-from collections import defaultdict, deque
+from collections import defaultdict
 from collections.abc import Mapping, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
 from typing import BinaryIO, Protocol
 
 import numpy as np
@@ -138,50 +137,11 @@ def _pack_summary_record(record: object) -> bytes | None:
     return None
 
 
-class _Done:
-    """A finished result with the part of the ``Future`` interface used here (a real Future
-    builds a lock and a condition: ~10 us, twice per file, for an inline compression)."""
-
-    def __init__(self, result: tuple[bytes, int]) -> None:
-        self._result = result
-
-    def result(self) -> tuple[bytes, int]:
-        return self._result
-
-    def done(self) -> bool:
-        return True
-
-    def cancel(self) -> bool:
-        return False
-
-    def cancelled(self) -> bool:
-        return False
-
-
-class _PendingChunk:
-    """A chunk cut from a batch, compressed in the background, written in order."""
-
-    def __init__(self, compressed: Future, start_time: int, end_time: int, size: int,
-                 index: dict[int, np.ndarray]) -> None:
-        self.compressed = compressed  # -> (compressed bytes, crc32 of the uncompressed bytes)
-        self.start_time, self.end_time, self.size = start_time, end_time, size
-        self.index = index  # channel -> (n, 2) little-endian uint64 [log time, offset in chunk]
-
-
-INLINE_COMPRESS_BYTES = 8 << 20
-_POOL: tuple[int, int, ThreadPoolExecutor] | None = None  # (pid, threads, pool)
 _COMPRESSORS = threading.local()
 
 
-def _shared_pool(threads: int) -> ThreadPoolExecutor:
-    """One compression pool per process (re-created after fork: threads do not survive it)."""
-    global _POOL
-    if _POOL is None or _POOL[0] != os.getpid() or _POOL[1] != threads:
-        _POOL = (os.getpid(), threads, ThreadPoolExecutor(max_workers=threads, thread_name_prefix="mcap-zstd"))
-    return _POOL[2]
-
-
 def _compress(data: memoryview, level: int) -> tuple[bytes, int]:
+    """Zstd frame of ``data`` and the crc32 of the uncompressed bytes."""
     key = f"level{level}"
     compressor = getattr(_COMPRESSORS, key, None)
     if compressor is None:  # ZstdCompressor is not thread-safe: one per thread and level
@@ -206,12 +166,10 @@ class FrameBatchMcapWriter:
     """
 
     def __init__(self, stream: BinaryIO, *, chunk_size: int = 4 << 20, zstd_level: int = 1,
-                 threads: int = 2, profile: str = "", library: str = "adamorph") -> None:
+                 profile: str = "", library: str = "adamorph") -> None:
         self._stream = stream
         self._chunk_size = chunk_size
         self._zstd_level = zstd_level
-        self._threads = max(1, threads)
-        self._pending: deque[_PendingChunk] = deque()
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
         # Their record bytes, as written: the summary repeats them.
@@ -326,15 +284,10 @@ class FrameBatchMcapWriter:
                 entries[:, 0] = times
                 entries[:, 1] = row_offsets + (rel if isinstance(rel, int) else rel[start:stop])
                 index[channel] = entries
-            data = memoryview(blob)[begin : int(row_starts[stop])]
-            self._pending.append(_PendingChunk(
-                self._submit(data), int(times[0]), int(times[-1]), len(data), index))
+            self._write_chunk(memoryview(blob)[begin : int(row_starts[stop])], int(times[0]), int(times[-1]), index)
         if self._message_start_time is None:
             self._message_start_time = int(log_time_ns[0])
         self._message_end_time = max(self._message_end_time, int(log_time_ns[-1]))
-        # Keep at most a couple of batches in flight; write what is done, in order.
-        while self._pending and (self._pending[0].compressed.done() or len(self._pending) > 64):
-            self._write_chunk(self._pending.popleft())
 
     def _chunk_bounds(self, row_starts: np.ndarray) -> list[tuple[int, int]]:
         num_rows = len(row_starts) - 1
@@ -345,24 +298,19 @@ class FrameBatchMcapWriter:
         edges = [0, *[int(c) for c in cuts if 0 < c < num_rows], num_rows]
         return list(zip(edges[:-1], edges[1:]))
 
-    def _submit(self, data: memoryview) -> Future:
-        """Compress big chunks on the shared pool; small ones inline (a thread hand-off costs more
-        than compressing a short clip: measured ~3 ms per file on 130-frame Bandai clips)."""
-        if self._threads == 1 or len(data) < INLINE_COMPRESS_BYTES:
-            return _Done(_compress(data, self._zstd_level))  # type: ignore[return-value]
-        return _shared_pool(self._threads).submit(_compress, data, self._zstd_level)
-
-    def _write_chunk(self, chunk: _PendingChunk) -> None:
-        compressed, crc = chunk.compressed.result()
+    def _write_chunk(self, data: memoryview, start_time: int, end_time: int, index: dict[int, np.ndarray]) -> None:
+        """A Chunk record of ``data`` (whole Message records) and its Message Index records;
+        ``index``: channel -> (n, 2) little-endian uint64 [log time, offset in the chunk]."""
+        compressed, crc = _compress(data, self._zstd_level)
         chunk_start = self._offset
-        self._emit(_CHUNK_HEAD.pack(Opcode.CHUNK, _CHUNK_BODY_FIXED + len(compressed), chunk.start_time,
-                                    chunk.end_time, chunk.size, crc, 4, b"zstd", len(compressed)))
+        self._emit(_CHUNK_HEAD.pack(Opcode.CHUNK, _CHUNK_BODY_FIXED + len(compressed), start_time,
+                                    end_time, len(data), crc, 4, b"zstd", len(compressed)))
         self._emit(compressed)
         index_start = self._offset
         index_offsets: dict[int, int] = {}
         index_records: list[bytes] = []
         offset = index_start
-        for channel_id, entries in chunk.index.items():
+        for channel_id, entries in index.items():
             payload = entries.tobytes()
             index_offsets[channel_id] = offset
             index_records.append(_MESSAGE_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + len(payload), channel_id,
@@ -370,22 +318,17 @@ class FrameBatchMcapWriter:
             offset += len(index_records[-1])
         self._emit(b"".join(index_records))
         self._chunk_indexes.append(ChunkIndex(
-            message_start_time=chunk.start_time, message_end_time=chunk.end_time,
+            message_start_time=start_time, message_end_time=end_time,
             chunk_start_offset=chunk_start, chunk_length=index_start - chunk_start,
             message_index_offsets=index_offsets, message_index_length=self._offset - index_start,
-            compression="zstd", compressed_size=len(compressed), uncompressed_size=chunk.size))
+            compression="zstd", compressed_size=len(compressed), uncompressed_size=len(data)))
 
     # -- summary ---------------------------------------------------------------------------------
     def finish(self) -> None:
-        """Write the remaining chunks, the summary section and the footer (does not close)."""
+        """Write the summary section and the footer (does not close)."""
         if self._finished:
             return
         self._finished = True
-        try:
-            while self._pending:
-                self._write_chunk(self._pending.popleft())
-        finally:
-            self._cancel_pending()
         self._write_record(DataEnd(data_section_crc=0))  # 0 = not computed (allowed by the spec)
         summary_start = self._offset
         summary: list[bytes] = []
@@ -424,19 +367,10 @@ class FrameBatchMcapWriter:
         self._flush()
 
     def abort(self) -> None:
-        """Stop background work without writing anything more (on errors; output still held back
-        is dropped: the file is incomplete either way)."""
+        """Write nothing more (on errors; output still held back is dropped: the file is
+        incomplete either way)."""
         self._finished = True
         self._unflushed.clear()
-        self._cancel_pending()
-
-    def _cancel_pending(self) -> None:
-        for chunk in self._pending:
-            chunk.compressed.cancel()
-        for chunk in self._pending:
-            if not chunk.compressed.cancelled():
-                chunk.compressed.result()
-        self._pending.clear()
 
 
 # -- frame streams -------------------------------------------------------------------------------

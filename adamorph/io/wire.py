@@ -1,9 +1,12 @@
 """Vectorised proto3 wire-format encoder: one message per frame, all frames of a batch at once.
 
-Why hand-written: this is the hot path of ``convert``. Building a HumanPose, a CanonicalFeatures
-and a foxglove.FrameTransforms (22 transforms) object per frame, serialising them and handing them
-to ``mcap.writer.Writer`` costs ~150 us of CPU per frame (~6k frames/s, ``benchmarks/mcap_write.py``);
-this module plus ``mcap_writer`` take ~25 us per frame including zstd, i.e. ~6x less. Our messages
+Why hand-written: the payloads are most of the work of writing ``convert``'s and ``retarget``'s
+files. One protobuf object per message and frame (HumanPose, CanonicalFeatures, RobotState and a
+foxglove.FrameTransforms with a transform per joint or link), serialised, takes 4.8x
+(``convert``'s files) to 7.4x (a 12-robot ``retarget`` output) the time of these tables when
+both go through ``mcap.writer.Writer``, and 16.5x and 13.5x the project's writer (this module,
+``encoders`` and ``mcap_writer``; one run of ``benchmarks/mcap_write.py`` on this 2-core VM).
+Our messages
 have a fixed layout per frame (packed float64 arrays of fixed length, constant strings), so the
 bytes of all frames are a table: one row per frame, column blocks per field. Only varints
 (timestamps, frame numbers, sub-message lengths) and omitted zero-valued scalars make rows differ
