@@ -35,15 +35,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from adamorph.io import schemas  # noqa: E402
 from adamorph.io.atomic import atomic_output  # noqa: E402
 from adamorph.io.mcap_human import (  # noqa: E402
-    HumanStream, frame_log_times_ns, frame_transforms_schema, metadata_records, write_streams_mcap,
+    EXPECTED_SCHEMAS, TOPIC_FEATURES, TOPIC_POSE, TOPIC_SKELETON, TOPIC_TF, HumanStream, _skeleton_message,
+    frame_log_times_ns, frame_transforms_schema, metadata_records, write_streams_mcap,
 )  # fmt: skip
 from adamorph.io.mcap_robots import (  # noqa: E402
-    RobotStream, read_retarget_mcap, robot_link_transforms,
+    ROBOT_SCHEMAS, RobotStream, read_retarget_mcap, robot_link_transforms, robot_topic,
 )  # fmt: skip
 from adamorph.io.mcap_writer import FrameStream  # noqa: E402
 from adamorph.motion.features import compute_features  # noqa: E402
 
 BATCH_FRAMES = 1024  # frames per FK / conversion batch of the library paths
+METADATA = {"source_file": "bandai_walk_normal.bvh", "tool": "benchmarks/mcap_write.py"}
 
 
 def _streams(clip, features, joints, trajectories, robots) -> list:  # noqa: ANN001
@@ -51,8 +53,8 @@ def _streams(clip, features, joints, trajectories, robots) -> list:  # noqa: ANN
 
 
 def _open_library_writer(out, streams: list) -> tuple:  # noqa: ANN001
-    """An ``mcap.writer.Writer`` with the project's schemas, channels and metadata; the channel
-    ids by (stream index, kind) and the one-off messages at t = 0."""
+    """An ``mcap.writer.Writer`` with the project's schemas, channels, metadata and one-off
+    messages at t = 0; and the channel ids by (0, human topic) and (robot stream index, kind)."""
     from mcap.writer import CompressionType, Writer  # noqa: PLC0415
 
     writer = Writer(out, compression=CompressionType.ZSTD)
@@ -67,25 +69,19 @@ def _open_library_writer(out, streams: list) -> tuple:  # noqa: ANN001
         return writer.register_channel(topic, "protobuf", schema_ids[schema_name])
 
     human = streams[0]
-    ids = {(0, kind): channel(topic, schema) for kind, topic, schema in (
-        ("skeleton", "/human/skeleton", "adamorph.v1.HumanSkeleton"), ("pose", "/human/pose", "adamorph.v1.HumanPose"),
-        ("features", "/human/features", "adamorph.v1.CanonicalFeatures"), ("tf", "/tf", "foxglove.FrameTransforms"))}
+    ids = {(0, topic): channel(topic, schema)
+           for topic, schema in [*EXPECTED_SCHEMAS.items(), (TOPIC_TF, "foxglove.FrameTransforms")]}
     for k, stream in enumerate(streams[1:], start=1):
-        for kind, schema in (("info", "adamorph.v1.RobotInfo"), ("state", "adamorph.v1.RobotState"),
-                             ("tf", "foxglove.FrameTransforms")):
-            ids[(k, kind)] = channel(f"/robots/{stream.name}/{kind}", schema)
+        for kind, schema in ROBOT_SCHEMAS.items():
+            ids[(k, kind)] = channel(robot_topic(stream.name, kind), schema)
     for name, record in metadata_records(METADATA).items():
         writer.add_metadata(name, record)
-    from adamorph.io.mcap_human import _skeleton_message  # noqa: PLC0415
-
-    once = [(ids[(0, "skeleton")], _skeleton_message(human.clip).SerializeToString())]
+    once = [(ids[(0, TOPIC_SKELETON)], _skeleton_message(human.clip).SerializeToString())]
     once += [(ids[(k, "info")], stream._info()) for k, stream in enumerate(streams[1:], start=1)]
     for sequence, (channel_id, data) in enumerate(once):
         writer.add_message(channel_id, 0, data, 0, sequence)
     return writer, ids
 
-
-METADATA = {"source_file": "bandai_walk_normal.bvh", "tool": "benchmarks/mcap_write.py"}
 
 
 def write_payloads_with_library(path: str, durable: bool, log_times: np.ndarray, streams: list[FrameStream]) -> None:
@@ -93,10 +89,9 @@ def write_payloads_with_library(path: str, durable: bool, log_times: np.ndarray,
     with atomic_output(path, durable=durable) as out:
         writer, ids = _open_library_writer(out, streams)
         # frame_tables tags its tables with these channel ids (the library numbers them itself).
-        streams[0]._channels = {topic: ids[(0, kind)] for kind, topic in (
-            ("skeleton", "/human/skeleton"), ("pose", "/human/pose"), ("features", "/human/features"), ("tf", "/tf"))}
+        streams[0]._channels = {topic: ids[(0, topic)] for topic in [*EXPECTED_SCHEMAS, TOPIC_TF]}
         for k, stream in enumerate(streams[1:], start=1):
-            stream._channels = {kind: ids[(k, kind)] for kind in ("info", "state", "tf")}
+            stream._channels = {kind: ids[(k, kind)] for kind in ROBOT_SCHEMAS}
         for start in range(0, len(log_times), BATCH_FRAMES):
             batch = slice(start, min(start + BATCH_FRAMES, len(log_times)))
             times = log_times[batch]
@@ -161,9 +156,9 @@ def write_protobuf_with_library(path: str, durable: bool, log_times: np.ndarray,
                 feat.timestamp.seconds, feat.timestamp.nanos = seconds, nanos
                 stamp = Timestamp(seconds=seconds, nanos=nanos)
                 tf = transforms(stamp, skeleton, [h["p"][i], *rest[1:]], [h["q"][i], *h["lq"][i]])
-                writer.add_message(ids[(0, "pose")], t, pose.SerializeToString(), t, sequence)
-                writer.add_message(ids[(0, "features")], t, feat.SerializeToString(), t, sequence)
-                writer.add_message(ids[(0, "tf")], t, tf, t, sequence)
+                writer.add_message(ids[(0, TOPIC_POSE)], t, pose.SerializeToString(), t, sequence)
+                writer.add_message(ids[(0, TOPIC_FEATURES)], t, feat.SerializeToString(), t, sequence)
+                writer.add_message(ids[(0, TOPIC_TF)], t, tf, t, sequence)
                 for k, (stream, root_p, root_q, dof, residual, trans, rot) in enumerate(robots, start=1):
                     state = state_cls(frame=frame, root_position_m=root_p[i], root_quat_xyzw=root_q[i],
                                       dof_pos_rad=dof[i], tracking_residual_m=residual[i])
