@@ -21,5 +21,5 @@ trap 'rm -rf "$assets_tmp"' EXIT
 .venv/bin/python scripts/install_assets.py "$assets_tmp" >/dev/null
 # A venv from an older install.sh has them pip-installed: remove them (pip check then passes).
 .venv/bin/python -m pip uninstall --quiet -y "${assets[@]%%==*}" 2>/dev/null || true
-.venv/bin/python -m pip install --quiet -e ".[test]"
+.venv/bin/python -m pip install --quiet -e ".[test,ray]"  # ray: --ray and its tests
 echo "adamorph installed in $(pwd)/.venv ($(.venv/bin/adamorph --version))"

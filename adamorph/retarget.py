@@ -364,7 +364,14 @@ class RetargetJob:
     pin_feet: bool = False
 
 
-_WORKER_MODEL: tuple[Checkpoint, list[str]] | None = None  # inherited by forked workers
+_WORKER_MODEL: tuple[Checkpoint, list[str]] | None = None  # inherited by forked workers, or set by Ray's
+
+
+def _install_model(checkpoint: Checkpoint, robots: list[str]) -> None:
+    global _WORKER_MODEL
+    _WORKER_MODEL = (checkpoint, robots)
+    for name in robots:
+        get_robot(name)
 
 
 def _run_job(job: RetargetJob) -> tuple[object, int, str]:
@@ -385,17 +392,23 @@ def _run_job(job: RetargetJob) -> tuple[object, int, str]:
         return job.source, 0, describe_os_error(exc, job.source)
 
 
-def retarget_files(jobs: list[RetargetJob], checkpoint: Checkpoint, robots: list[str], workers: int | None = None):
+def retarget_files(jobs: list[RetargetJob], checkpoint: Checkpoint, robots: list[str], workers: int | None = None,
+                   ray_address: str | None = None):
     """Yield (source, frames, error) for every job, in a fork pool (one clip per task); the
-    model and robots are loaded once here and inherited by the workers."""
+    model and robots are loaded once here and inherited by the workers. With ``ray_address``
+    (``""``: a local Ray, or a cluster address) the jobs are Ray tasks (``workers``: at most
+    that many at once) and the model travels once to every worker through Ray's object store."""
     import os  # noqa: PLC0415
 
     from adamorph.io.atomic import WorkerPool  # noqa: PLC0415
 
-    global _WORKER_MODEL
-    _WORKER_MODEL = (checkpoint, robots)
-    for name in robots:
-        get_robot(name)
+    if ray_address is not None:
+        from adamorph.io.ray_pool import RayPool  # noqa: PLC0415
+
+        with RayPool(ray_address, workers, initializer=_install_model, initargs=(checkpoint, robots)) as pool:
+            yield from pool.imap_unordered(_run_job, jobs)
+        return
+    _install_model(checkpoint, robots)
     workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
     if workers == 1:
         for job in jobs:

@@ -10,6 +10,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from adamorph.errors import InputError
+from adamorph_cli.ray_option import ray_option
 
 
 @click.group()
@@ -29,8 +30,9 @@ def dataset() -> None:
 @click.option("--smoothing", type=click.FloatRange(min=0.0, min_open=True), default=1.0, show_default=True,
               help="Scale of the joints' velocity and acceleration weights: below 1 follows the "
                    "capture's fast detail more closely (higher activity PCC) at more jerk.")
+@ray_option
 def build(inputs: tuple[Path, ...], output: Path, robot_names: tuple[str, ...], fps: float, workers: int | None,
-          limit: int, smoothing: float) -> None:
+          limit: int, smoothing: float, ray_address: str | None) -> None:
     """Label every clip of INPUTS (files or folders of BVH / AMASS npz / convert's MCAP) with the
     teacher for every robot, one HDF5 file per clip under OUTPUT/clips.
 
@@ -38,12 +40,14 @@ def build(inputs: tuple[Path, ...], output: Path, robot_names: tuple[str, ...], 
     kept (checked against their source's sha256 and the dataset's settings) and the rest are
     labelled, with the same result as one uninterrupted run. Bad clips are listed at the end and
     the exit code is 2. A folder built with another robot registry, robot list, frame rate or
-    teacher configuration is refused.
+    teacher configuration is refused. With --ray the clips are Ray tasks on a local Ray or a
+    cluster, with the same files and the same resumability.
 
     \b
     Examples:
       adamorph dataset build examples/data -o out/dataset --robots unitree_g1,booster_t1
       adamorph dataset build ~/bandai/data -o ~/datasets/bandai --robots all     # 408k frames: ~18 min on 2 cores
+      adamorph dataset build /shared/bandai -o /shared/datasets/bandai --ray auto  # on a Ray cluster
     """
     from adamorph.dataset.build import build_dataset, find_sources  # noqa: PLC0415 - heavy imports after --help
     from adamorph.motion.load import MAX_OUTPUT_FPS, LoadOptions  # noqa: PLC0415
@@ -79,7 +83,7 @@ def build(inputs: tuple[Path, ...], output: Path, robot_names: tuple[str, ...], 
 
         config = TeacherConfig().with_smoothing(smoothing) if smoothing != 1.0 else None
         report = build_dataset(sources, output, names, LoadOptions(fps=fps), config=config, workers=workers,
-                               progress=progress,
+                               progress=progress, ray_address=ray_address,
                                strict=bool(click.get_current_context().obj.get("debug")))
     if report.built or report.kept:
         click.echo(f"{output}: {len(report.built)} clips labelled now, {len(report.kept)} kept from earlier runs, "

@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from adamorph.errors import InputError
+from adamorph_cli.ray_option import ray_option
 from adamorph_cli.tables import print_metrics, result_console
 
 SUFFIXES = (".mcap", ".bvh", ".npz")
@@ -30,9 +31,10 @@ SUFFIXES = (".mcap", ".bvh", ".npz")
                                                "less skating, a less faithful root speed).")
 @click.option("--fps", default=30.0, show_default=True, help="Frame rate when an input is BVH/npz.")
 @click.option("--workers", type=int, default=None, help="Processes for a folder (default: one per CPU core).")
+@ray_option
 def retarget(inputs: tuple[Path, ...], robot_names: str, output: Path | None, h5_path: Path | None,
              checkpoint: Path | None, causal: bool, no_ground: bool, pin_feet: bool, fps: float,
-             workers: int | None) -> None:
+             workers: int | None, ray_address: str | None) -> None:
     """Retarget human motion onto robots with the unified AdaMorph model.
 
     INPUTS: human MCAPs from `adamorph convert`, or BVH / AMASS npz files (converted on the fly),
@@ -46,6 +48,7 @@ def retarget(inputs: tuple[Path, ...], robot_names: str, output: Path | None, h5
       adamorph retarget examples/data/bandai_walk_normal.bvh --robots all -o out/walk_model.mcap --h5 out/walk_model.h5
       adamorph retarget out/walk.mcap --robots unitree_g1,unitree_h1 --h5 out/walk_g1_h1.h5
       adamorph retarget ~/mocap/ -o out/mocap_robots --workers 2             # a folder: one bar, bad files listed
+      adamorph retarget /shared/mocap -o /shared/mocap_robots --ray auto     # a folder as Ray tasks on a cluster
       adamorph retarget take.bvh -o take_robots.mcap --causal --checkpoint runs/small/model.safetensors
     """
     from adamorph.retarget import load_model  # noqa: PLC0415 - heavy imports after --help
@@ -56,13 +59,15 @@ def retarget(inputs: tuple[Path, ...], robot_names: str, output: Path | None, h5
     ckpt, robots = load_model(str(checkpoint) if checkpoint else None, robot_names)
     single = len(inputs) == 1 and inputs[0].is_file()
     if single:
+        if ray_address is not None:
+            raise InputError("--ray: one clip runs here; --ray is for several inputs or a folder")
         _one_clip(inputs[0], ckpt, robots, output, h5_path, causal, not no_ground, fps, pin_feet)
     else:
         if h5_path is not None:
             raise InputError("--h5: with several inputs or a folder, give the output folder with -o")
         if output is None:
             raise InputError("-o: give the output folder for several inputs or a folder")
-        _many_clips(inputs, ckpt, robots, output, causal, not no_ground, fps, workers, pin_feet)
+        _many_clips(inputs, ckpt, robots, output, causal, not no_ground, fps, workers, pin_feet, ray_address)
 
 
 def _one_clip(source: Path, ckpt, robots: list[str], output: Path | None, h5_path: Path | None, causal: bool,
@@ -97,7 +102,7 @@ def _one_clip(source: Path, ckpt, robots: list[str], output: Path | None, h5_pat
 
 
 def _many_clips(inputs, ckpt, robots, folder: Path, causal: bool, ground: bool, fps: float,
-                workers: int | None, pin_feet: bool = False) -> None:
+                workers: int | None, pin_feet: bool = False, ray_address: str | None = None) -> None:
     from rich.console import Console  # noqa: PLC0415
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn  # noqa: PLC0415
 
@@ -120,7 +125,7 @@ def _many_clips(inputs, ckpt, robots, folder: Path, causal: bool, ground: bool, 
     with Progress(TextColumn("retarget"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   TextColumn("{task.fields[name]}"), console=Console(stderr=True), transient=True) as bar:
         task = bar.add_task("clips", total=len(jobs), name="")
-        for source, count, error in retarget_files(jobs, ckpt, robots, workers):
+        for source, count, error in retarget_files(jobs, ckpt, robots, workers, ray_address):
             if error:
                 failed.append(error)
             else:

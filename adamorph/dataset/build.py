@@ -28,6 +28,7 @@ from adamorph.dataset.format import (
 )
 from adamorph.errors import InputError, describe_os_error
 from adamorph.io.atomic import WorkerPool, atomic_output
+from adamorph.io.ray_pool import RayPool
 from adamorph.motion.load import LoadOptions, find_motion_files
 
 _TEMP_FILE = re.compile(r"^\..+\.[0-9a-f]{12}\.tmp")  # adamorph.io.atomic's temp names
@@ -190,13 +191,16 @@ def _remove_stale_temp_files(*folders: Path) -> None:
 
 def build_dataset(sources: Iterable[Path], folder: Path, robots: list[str], options: LoadOptions = LoadOptions(),
                   config=None, workers: int | None = None,
-                  progress: Callable[[str, int, int], None] | None = None, strict: bool = False) -> BuildReport:
+                  progress: Callable[[str, int, int], None] | None = None, strict: bool = False,
+                  ray_address: str | None = None) -> BuildReport:
     """Label every source (BVH, AMASS npz, convert's MCAP) for every robot into ``folder``.
 
     Clips finished by an earlier build with the same settings are kept; bad sources are recorded
     in the report (and index.json) and skipped. ``workers`` processes (default: one per core)
-    take one clip each. ``progress(clip_id, done, total)`` is called after every clip. An
-    unexpected error in one clip is recorded as that clip's failure unless ``strict``.
+    take one clip each; with ``ray_address`` (``""``: a local Ray, or a cluster address) the
+    clips are Ray tasks instead (``workers``: at most that many at once), with the same files.
+    ``progress(clip_id, done, total)`` is called after every clip. An unexpected error in one
+    clip is recorded as that clip's failure unless ``strict``.
     """
     from adamorph.robots.registry import get_robot  # noqa: PLC0415
     from adamorph.teacher.solver import TeacherConfig, warm_up  # noqa: PLC0415
@@ -232,10 +236,10 @@ def build_dataset(sources: Iterable[Path], folder: Path, robots: list[str], opti
             tasks.append(_Task(clip_id, source, target, digest, settings, options, config, strict))
     total, done = len(tasks), 0
     if tasks:
-        for name in robots:  # compiled once here, inherited by forked workers
+        for name in robots:  # compiled once here: inherited by forked workers, on-disk caches for Ray's
             get_robot(name)
         warm_up(get_robot(robots[0]))
-    workers = max(1, min(workers or os.cpu_count() or 1, len(tasks)))
+    pool_workers = max(1, min(workers or os.cpu_count() or 1, len(tasks)))
 
     def record(result: tuple[str, Path, int | None, str]) -> None:
         nonlocal done
@@ -248,13 +252,13 @@ def build_dataset(sources: Iterable[Path], folder: Path, robots: list[str], opti
         if progress is not None:
             progress(clip_id, done, total)
 
-    if workers == 1:
-        for task in tasks:
-            record(_label(task))
-    else:
-        with WorkerPool(workers) as pool:
+    if tasks and (ray_address is not None or pool_workers > 1):
+        with RayPool(ray_address, workers) if ray_address is not None else WorkerPool(pool_workers) as pool:
             for result in pool.imap_unordered(_label, tasks):
                 record(result)
+    else:
+        for task in tasks:
+            record(_label(task))
     report.seconds = time.perf_counter() - start
     if created and not (report.built or report.kept):  # every source failed: leave nothing behind
         (folder / SETTINGS_FILE).unlink(missing_ok=True)
