@@ -13,9 +13,11 @@ def _check_address(ctx: click.Context, param: click.Parameter, value: str | None
     if value and Path(value).exists():  # `--ray data -o out` took the input folder as the address
         raise click.BadParameter(f"--ray: {value!r} is a file or folder, not a Ray address; put --ray after the "
                                  f"inputs, or write --ray=ADDRESS")
-    from adamorph.io.ray_pool import import_ray  # noqa: PLC0415
+    from adamorph.io.ray_pool import check_reachable, import_ray  # noqa: PLC0415
 
-    import_ray()  # missing Ray: a one-line error before any work starts
+    import_ray()  # missing Ray or a dead address: a one-line error before any work starts
+    if value:
+        check_reachable(value)
     return value
 
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import logging
 import os
+import re
+import socket
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
@@ -74,6 +76,8 @@ class RayPool:
             options: dict[str, Any] = {"logging_level": logging.WARNING}
             if self.address is None and not os.environ.get("RAY_ADDRESS"):
                 options["include_dashboard"] = False  # a fresh local Ray: no dashboard to start
+            if self.address is not None:
+                check_reachable(self.address)
             try:
                 ray.init(address=self.address, **options)
             except (ConnectionError, RuntimeError, ValueError) as exc:
@@ -119,6 +123,19 @@ class RayPool:
                                    f"again to resume") from None
             submit()
             yield result
+
+
+def check_reachable(address: str) -> None:
+    """A one-line error for a HOST:PORT or ray://HOST:PORT nobody answers on: ray.init retries
+    such an address for minutes (over 5 min measured with Ray 2.61) before it gives up."""
+    match = re.fullmatch(r"(?:ray://)?\[?([\w.\-:]+?)\]?:(\d+)", address)
+    if match is None:
+        return  # auto, local: Ray itself answers at once
+    try:
+        socket.create_connection((match[1], int(match[2])), timeout=10).close()
+    except OSError as exc:
+        raise ClusterError(f"--ray {address}: no Ray answers there ({exc.strerror or exc}); start the "
+                           f"head node with `ray start --head`, or check the address") from None
 
 
 def _first_line(exc: BaseException) -> str:

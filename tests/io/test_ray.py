@@ -102,3 +102,12 @@ def test_an_input_folder_taken_as_the_address_is_refused(tmp_path) -> None:
 
     result = CliRunner().invoke(cli, ["dataset", "build", "--ray", str(DATA), "-o", str(tmp_path / "d")])
     assert result.exit_code == 2 and "is a file or folder, not a Ray address; put --ray after the inputs" in result.stderr
+
+
+def test_an_address_nobody_answers_on_is_a_one_line_error(tmp_path) -> None:
+    pytest.importorskip("ray", reason="Ray is not installed (pip install 'adamorph[ray]')")
+    from adamorph_cli.main import cli
+
+    result = CliRunner().invoke(cli, ["dataset", "build", str(DATA), "-o", str(tmp_path / "d"), "--ray", "127.0.0.1:1"])
+    assert result.exit_code == 2 and result.stderr.startswith("adamorph: error: --ray 127.0.0.1:1: no Ray answers there")
+    assert not (tmp_path / "d").exists()
