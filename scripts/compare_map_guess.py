@@ -4,11 +4,10 @@
 For each robot file, the guess runs on the file's own compiled model and every [map.*] entry
 and foot whose body differs (or that only one side has) is counted:
 
-    python scripts/compare_map_guess.py                       # robots/*.toml + docs/new_robots/*.toml
+    python scripts/compare_map_guess.py                       # every registered robot (robots/*.toml)
     python scripts/compare_map_guess.py /work/newrobots/robots/icub.toml --markdown
 
-A file whose model does not load (e.g. docs/new_robots' Romeo and iCub, which point at converted
-meshes that are not shipped) is reported and skipped.
+A file whose model does not load is reported and skipped.
 """
 
 from __future__ import annotations
@@ -21,7 +20,6 @@ from adamorph.errors import InputError
 from adamorph.robots.map_guess import guess_body_map
 from adamorph.robots.registry import load_robot_file, robot_files
 
-REPO = Path(__file__).resolve().parents[1]
 
 
 def map_differences(path: Path) -> tuple[int, list[str], list[str]]:
@@ -41,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("files", nargs="*", type=Path)
     parser.add_argument("--markdown", action="store_true", help="one table row per robot")
     args = parser.parse_args(argv)
-    files = args.files or [*robot_files(), *sorted((REPO / "docs" / "new_robots").glob("*.toml"))]
+    files = args.files or robot_files()
     total = 0
     for path in files:
         try:

@@ -13,17 +13,35 @@ import tempfile
 from pathlib import Path
 
 from adamorph.errors import InputError
-from adamorph.robots.assets import compile_model, fetch_network_model, guess_format
+from dataclasses import replace
+
+from adamorph.robots.assets import AssetError, compile_model, fetch_network_model, guess_format
 from adamorph.robots.map_guess import guess_body_map
 from adamorph.robots.robot_toml import compose_robot_toml
 from adamorph.robots.registry import default_robots_dir, load_robot_file
-from adamorph.robots.spec import NETWORK_SOURCES, AssetSpec, RobotSpecError
+from adamorph.robots.spec import NETWORK_SOURCES, AssetSpec, ModelEdits, RobotSpecError
+
+# Bounds written into a starter whose model has massless or degenerate moving links (common in
+# URDFs: fingers, sensor mounts), which MuJoCo refuses to compile.
+STARTER_BOUNDS = ModelEdits(min_mass_kg=0.001, min_inertia_kg_m2=1e-6)
+_DEGENERATE_INERTIA = ("mass and inertia of moving bodies", "inertia must have positive eigenvalues")
 from adamorph.robots.tree import tree_from_model
+
+
+def _compile_with_bounds(model_path: Path, fmt: str, root_body: str, add_free_joint: bool = True):
+    """(model, edits): compiled as it is, or with ``STARTER_BOUNDS`` when MuJoCo refuses its
+    link masses or inertias."""
+    try:
+        return compile_model(model_path, fmt, root_body, add_free_joint=add_free_joint), ModelEdits()
+    except AssetError as exc:
+        if not any(reason in str(exc) for reason in _DEGENERATE_INERTIA):
+            raise
+    return compile_model(model_path, fmt, root_body, add_free_joint=add_free_joint, edits=STARTER_BOUNDS), STARTER_BOUNDS
 
 
 def _root_body_name(model_path: Path, fmt: str) -> str:
     """The first body under the world (the floating base) before any free joint is added."""
-    model = compile_model(model_path, fmt, root_body="", add_free_joint=False)
+    model, _ = _compile_with_bounds(model_path, fmt, root_body="", add_free_joint=False)
     children = [b for b in range(1, model.nbody) if model.body_parentid[b] == 0 and model.body_jntnum[b] > 0]
     children = children or [b for b in range(1, model.nbody) if model.body_parentid[b] == 0]
     if not children:
@@ -73,13 +91,13 @@ def write_starter_robot_file(
     fmt = asset.format if asset is not None else guess_format(model_path)
     try:
         root = _root_body_name(model_path, fmt)
-        model = compile_model(model_path, fmt, root)
+        model, edits = _compile_with_bounds(model_path, fmt, root)
         body_map, feet = guess_body_map(model, tree_from_model(model))
     except InputError as exc:  # name the user's file in every message
         if str(exc).startswith((str(given), str(model_path))):
             raise
         raise RobotSpecError(f"{given}: {exc} (write the robot file by hand: see robots/README.md)") from None
-    asset = asset or AssetSpec(package="", path=str(model_path), format=fmt)
+    asset = replace(asset or AssetSpec(package="", path=str(model_path), format=fmt), edits=edits)
     text = compose_robot_toml(name, model, asset, root, body_map, feet, maker, licence,
                              description=f"starter file from {given if asset.kind != 'file' else model_path.name}")
     path = out_dir / f"{name}.toml"

@@ -128,6 +128,9 @@ def compose_robot_toml(
         f"format = {json.dumps(asset.format)}",
         f"add_free_joint = {'true' if asset.add_free_joint else 'false'}",
     ]
+    if asset.edits.min_mass_kg or asset.edits.min_inertia_kg_m2:
+        lines += ["min_mass_kg = %g  # some moving links have no mass or a degenerate inertia" % asset.edits.min_mass_kg,
+                  "min_inertia_kg_m2 = %g" % asset.edits.min_inertia_kg_m2]
     if asset.package_dirs:
         dirs = ", ".join(f"{json.dumps(k)} = {json.dumps(v)}" for k, v in asset.package_dirs.items())
         lines.append(f"package_dirs = {{ {dirs} }}")

@@ -1,13 +1,11 @@
 """The guessed body map agrees with the hand-checked maps: the 12 registered robots and the three
-example-robot-data humanoids of docs/new_robots (IHMC Alexander, Romeo, iCub), whose starter
+example-robot-data humanoids registered after the first twelve (IHMC Alexander, Romeo, iCub), whose starter
 files from ``robots add`` also load and validate."""
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
-import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -19,14 +17,15 @@ from adamorph.robots.tree import tree_from_model
 from adamorph_cli.main import cli
 from tests.robots.conftest import ROBOT_NAMES
 
-NEW_ROBOTS = Path(__file__).resolve().parents[2] / "docs" / "new_robots"
+NEW_ROBOTS = Path(__file__).resolve().parents[2] / "robots"  # the hand-checked files of the three
 ERD = "cmeel.prefix/share/example-robot-data/robots"
 ALEXANDER = f"{ERD}/alexander_description/urdf/alexander_v1.lowerBodyOnly.urdf"
 ROMEO = f"{ERD}/romeo_description/urdf/romeo.urdf"
 ICUB = f"{ERD}/icub_description/robots/icub.urdf"
 # Map entries a hand changed after the guess, with why (robots/README.md): H1 tracks its wrists
-# on the forearm link with a calibrated point, which the guess does not invent.
-HAND_EDITS = {"unitree_h1": {"left_wrist", "right_wrist"}}
+# on the forearm link with a calibrated point, which the guess does not invent; iCub's chest is
+# the jointless 'torso' frame, the guess takes the jointed chest link.
+HAND_EDITS = {"unitree_h1": {"left_wrist", "right_wrist"}, "icub": {"spine3"}}
 
 
 def test_name_tokens_and_side_markers():
@@ -88,42 +87,21 @@ def test_alexander_starter_matches_the_hand_checked_file(tmp_path):
     assert starter.spec.scale == pytest.approx(checked.scale, abs=1e-3)
 
 
-def kinematic_copy(source: Path, folder: Path) -> Path:
-    """A copy of a URDF without its mesh geometry (Romeo's and iCub's are COLLADA, which MuJoCo
-    cannot read) and with the inertias MuJoCo rejects (zero, or not positive definite) replaced
-    by a small diagonal one; the kinematic tree is unchanged."""
-    root = ET.parse(source).getroot()
-    for link in root.iter("link"):
-        for element in [e for e in link if e.tag in ("visual", "collision") and e.find(".//mesh") is not None]:
-            link.remove(element)
-        inertial = link.find("inertial")
-        if inertial is None:
-            continue
-        mass, inertia = inertial.find("mass"), inertial.find("inertia")
-        values = {k: float(inertia.get(k, 0.0)) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
-        matrix = np.array([[values["ixx"], values["ixy"], values["ixz"]],
-                           [values["ixy"], values["iyy"], values["iyz"]],
-                           [values["ixz"], values["iyz"], values["izz"]]])
-        eigen = np.linalg.eigvalsh(matrix)
-        if float(mass.get("value")) < 1e-6 or eigen.min() < 1e-9 or eigen[0] + eigen[1] < eigen[2]:
-            mass.set("value", str(max(float(mass.get("value")), 1e-3)))
-            inertia.attrib.update(ixx="1e-6", iyy="1e-6", izz="1e-6", ixy="0", ixz="0", iyz="0")
-    path = folder / source.name
-    path.write_text(ET.tostring(root, encoding="unicode"))
-    return path
-
-
 @pytest.mark.parametrize(("urdf", "name", "differences"), [
     (ROMEO, "aldebaran_romeo", {}),
-    # The hand-checked iCub file tracks its feet on z-up frames added to the converted URDF at
-    # the origin of l_ankle_2 / r_ankle_2, and its chest on the jointless 'torso' frame.
+    # The registered iCub file tracks its feet on z-up frames it adds at the origin of
+    # l_ankle_2 / r_ankle_2 ([[asset.frames]]), and its chest on the jointless 'torso' frame.
     (ICUB, "icub", {"left_ankle": "l_ankle_2", "right_ankle": "r_ankle_2", "spine3": "chest"}),
 ])
 def test_collada_robots_starter_loads_and_matches(tmp_path, urdf, name, differences):
-    model = kinematic_copy(locate_asset("example-robot-data", urdf), tmp_path)
+    """Romeo's and iCub's URDFs as shipped: COLLADA meshes, and links MuJoCo refuses (massless
+    fingers, non-positive-definite inertias), which the starter bounds."""
+    model = locate_asset("example-robot-data", urdf)
     result = CliRunner().invoke(cli, ["robots", "add", str(model), "--name", name, "--out-dir", str(tmp_path / "out")])
     assert result.exit_code == 0, result.output
+    assert "min_mass_kg = 0.001" in (tmp_path / "out" / f"{name}.toml").read_text()
     starter = load_robot_file(tmp_path / "out" / f"{name}.toml")
+    assert starter.model.nmesh > 0
     checked = {t.smpl_joint: t.body for t in parse_robot_file(NEW_ROBOTS / f"{name}.toml").body_map}
     guess = {t.smpl_joint: t.body for t in starter.spec.body_map}
     assert guess == {**checked, **differences}
