@@ -2,41 +2,46 @@ r"""The teacher: one Levenberg-Marquardt solve over every frame of a clip at onc
 
 Unknowns per frame t: root position p_t, root orientation R_t (updated as R <- exp(dw) R with a
 world-frame dw) and joint positions q_t; n = 6 + N per frame, T n in all. The cost is a sum of
-squared residual blocks, each weighted:
+squared residual blocks, each weighted; each term is computed where the last column says
+(modules of ``adamorph.teacher.kernel``):
 
-    tracking      w_p |x_b(t) - x*_b(t)|^2 + w_o |log(R_b(t) R*_b(t)^T)|^2   for mapped bodies b
-    ground        w_g min(0, z_c(t))^2                         toe/heel points c, every frame
-    contact       w_z z_c(t)^2 + w_s |xy_c(t) - xy_c(t-1)|^2   while the human's toe / heel is planted
-    smoothness    w_v |s_t - s_{t-1}|^2 + w_a |s_{t+1} - 2 s_t + s_{t-1}|^2   s = (p, R, q)
-    root speed    w_rv |(p_t - p_{t-1}) - (x*_t - x*_{t-1})|^2   x* = the pelvis target
-    posture       w_r |q_t - q_default|^2
-    self-contact  w_c min(0, d + 5 mm)^2 per MuJoCo contact (opt-in, ``collisions.py``)
+    tracking       w_p |x_b(t) - x*_b(t)|^2 + w_o |log(R_b(t) R*_b(t)^T)|^2      frame_terms.add_tracking
+                   for mapped bodies b
+    ground         w_g min(0, z_c(t))^2, toe/heel points c, every frame          frame_terms.add_foot_heights
+    contact height w_z z_c(t)^2 while the human's toe / heel is planted          frame_terms.add_foot_heights
+    contact slide  w_s |xy_c(t) - xy_c(t-1)|^2 while planted in both frames      sliding.add_sliding
+    smoothness     w_v |s_t - s_{t-1}|^2 + w_a |s_{t+1} - 2 s_t + s_{t-1}|^2     smoothness.smoothness
+                   s = (p, R, q)
+    root speed     w_rv |(p_t - p_{t-1}) - (x*_t - x*_{t-1})|^2                  smoothness.state_differences
+                   x* = the pelvis target
+    posture        w_r |q_t - q_default|^2                                       frame_terms.add_posture
+    self-contact   w_c min(0, d + 5 mm)^2 per MuJoCo contact (opt-in)            collisions.SelfCollisionTerm
 
 The root-speed term keeps the human's speed profile on near-still takes, where the arms
 otherwise pulled the root around (the paper's root-speed PCC); it has the velocity term's
 sparsity, so it only adds to that band's weights. Joint limits are hard bounds: every step is
-projected into [q_min, q_max]. The per-frame terms and the sliding blocks run in compiled
-kernels (``kernel.py``). Smoothness and foot sliding couple neighbouring frames, so the
+projected into [q_min, q_max]. Smoothness and foot sliding couple neighbouring frames, so the
 Gauss-Newton matrix is block-pentadiagonal (frame blocks; the blocks two frames apart are
 diagonal); it is written straight into frame-block storage and factorised by block elimination
-(``kernel.factor_blocks``) in O(T n^3) instead of a dense O((T n)^3) solve. A few frame-by-frame
-steps come first (a dense n x n solve per frame, cheap) and late steps reuse a factorisation
-(chord steps): the schedule is in ``_solve``; between the
-frame-by-frame start and the coupled solve, frames that jumped to another IK branch than their
-neighbours are re-solved frame by frame from the neighbours' joints (``_reseed_jumps``). The
-first guess of every frame is the human pelvis pose itself, not the previous frame's answer, so
-there is no warm start to derail (GMR's large-initial-yaw failure); the re-seeding takes a
-neighbour's joints only where the frame's own cost stays within 5 %. The coupled solve tracks
-orientation targets re-centred on the frame-by-frame start (``_recentred``): each body's mean
+(``kernel.blocks``) in O(T n^3) instead of a dense O((T n)^3) solve.
+
+The schedule (``TeacherSolver._solve``) has three phases. The start (``_start``): a few
+frame-by-frame steps (a dense n x n solve per frame, cheap), then frames that jumped to another
+IK branch than their neighbours are re-solved from the neighbours' joints (``_reseed_jumps``),
+and the orientation targets are re-centred on the result (``_recentred``): each body's mean
 offset between its target and where the positions put it is removed, and the upper body's
-orientation weights are doubled.
+orientation weights are doubled. The first guess of every frame is the human pelvis pose itself,
+not the previous frame's answer, so there is no warm start to derail (GMR's large-initial-yaw
+failure). The coupled solve (``_coupled_solve``): Levenberg-Marquardt on the whole clip, whose
+late steps reuse a factorisation (chord steps). The lift (``_lifted``): the root raised where a
+foot point is still below the ground.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from threadpoolctl import ThreadpoolController
@@ -46,87 +51,61 @@ from adamorph.robots.robot import Robot
 from adamorph.robots.trajectory import RobotTrajectory
 from adamorph.teacher import kernel
 from adamorph.teacher.collisions import SelfCollisionTerm
+from adamorph.teacher.kernel import COST, GRADIENT, HESSIAN
 from adamorph.teacher.targets import SEGMENT_OF_JOINT, TeacherTargets, level_planted_feet
 
 
-COST, GRADIENT, HESSIAN = 0, 1, 2  # what an evaluation builds (kernel.evaluate_frames' build)
-# Re-seeding the per-frame start across IK branch jumps (``TeacherSolver._reseed_jumps``).
-# Measured on 64 clips x 12 robots: walking fronts frame by frame, stopping where the branches
-# agree, beat re-solving fixed 30-frame spans from the frame before the jump (activity PCC Atlas
-# 0.773 -> 0.870, TALOS 0.879 -> 0.911, GR2 0.904 -> 0.921) and took less time, since most fronts
-# stop after a few frames; 3 sweeps, 3 steps, 90-frame spans or an 8 rad/s threshold changed
-# medians by < 0.01.
-RESEED_JUMP_RADPS = 12.0  # a joint step faster than this ...
+# Re-seeding the per-frame start across IK branch jumps (``TeacherSolver._reseed_jumps``); the
+# measurements behind these values are in docs/teacher.md.
+RESEED_JUMP_RADPS = 12.0  # a joint step faster than this (rad/s) ...
 RESEED_SPIKE = 2.0  # ... and this many times its steps before and after is a jump, not a fast motion
-RESEED_SLACK = 0.05  # how much higher a frame's own cost may get to stay on its neighbour's branch (0.2 let ground penetration in: 13.8 mm on Atlas's walk)
+RESEED_SLACK = 0.05  # how much higher a frame's own cost may get to stay on its neighbour's branch (more let feet sink)
 RESEED_SWEEPS = 2  # forward + backward pass pairs
-# Frames one front walks at most. 30 until the feet kept the human's heading: TALOS's bye then
-# kept a 27 rad/s forearm twist jump (activity PCC 0.12; 60 frames: 6.5 rad/s, 0.78), and on the
-# 432 held-out solves 60 changed only that kind of clip (GR2's other takes: median 0.956 -> 0.971).
-RESEED_SPAN = 60
+RESEED_SPAN = 60  # frames one front walks at most: long enough for a forearm twist jump to be walked out
 RESEED_STEPS = 2  # LM steps per re-solved frame
-SELF_COLLISION_WEIGHT = 100.0  # `adamorph ik --avoid-self-collision` (measured: 126 -> 10 frames on G1's walk)
+SELF_COLLISION_WEIGHT = 100.0  # `adamorph ik --avoid-self-collision`: per m^2 of penetration
 
 
 @dataclass(frozen=True)
 class TeacherConfig:
-    position_weight: float = 1.0  # times each body's weight in the robot file
-    root_position_gain: float = 5.0  # extra weight on the root body (pelvis): keeps the rhythm of the trajectory
-    orientation_weight: float = 0.02
-    # Orientation targets re-centred on the frame-by-frame start before the coupled solve (see
-    # TeacherSolver._recentred), and then followed harder by the upper body: pelvis, trunk and arms.
-    recentre_orientations: bool = True
-    upper_body_orientation_gain: float = 2.0
-    recentred_steps: int = 1  # frame-by-frame steps on the re-centred targets (per_frame_steps before them)
-    ground_weight: float = 100.0
-    ground_model_margin: float = 0.005  # metres above the ground where the model already holds points
-    contact_height_weight: float = 5.0
-    contact_slide_weight: float = 200.0  # 1 mm/frame of planted-foot slip costs like 1.4 cm of tracking error
-    # Joint steps (rad / frame): damps motion the targets do not ask for (waist, wrist and hip
-    # yaw/roll drift that follows no human joint). With the acceleration weight 0.05 -> 0.04, on
-    # 432 held-out solves 1e-3 -> 0.01 took the walk/run activity PCC median 0.879 -> 0.893
-    # (lowest robot 0.789 -> 0.802), keypoint error 15.48 -> 15.69 mm, jerk p95 551 -> 564;
-    # the shipped run: Atlas 0.695 -> 0.890, T1 0.824 -> 0.881 (docs/teacher.md).
-    velocity_weight: float = 0.01
-    # Joint positions (rad / frame^2); lower tracks the rhythm better, higher is smoother. On 432
-    # held-out solves 0.1 -> 0.05 took the walk/run activity PCC median 0.862 -> 0.872 (11 of 12
-    # robots up) after the per-point contacts and foot headings had cut jerk by a quarter; 0.04
-    # with the velocity weight above.
-    acceleration_weight: float = 0.04
-    root_acceleration_weight: float = 50.0  # root position (m / frame^2); keeps contact switches smooth
-    root_rotation_acceleration_weight: float = 5.0
-    root_velocity_weight: float = 60.0  # root position steps vs the root target's steps (m / frame): the root keeps the human's speed profile
-    posture_weight: float = 1e-4
-    self_collision_weight: float = 0.0  # > 0: push penetrating body pairs apart (MuJoCo contacts; slower)
-    joint_step_damping: float = 1e-3  # added to the Gauss-Newton diagonal of every joint (per rad^2)
-    per_frame_steps: int = 3  # frame-by-frame steps before the coupled solve (cheap start)
+    """The teacher's weights and schedule. Weights multiply squared residuals in the units given;
+    the measurements that chose them are in docs/teacher.md."""
+
+    position_weight: float = 1.0  # tracking, per m^2, times each body's weight in the robot file
+    root_position_gain: float = 5.0  # times position_weight on the root body: keeps the trajectory's rhythm
+    orientation_weight: float = 0.02  # tracking, per rad^2, times each body's weight in the robot file
+    recentre_orientations: bool = True  # re-centre orientation targets on the start (TeacherSolver._recentred)
+    upper_body_orientation_gain: float = 2.0  # times orientation_weight for pelvis, trunk and arms after re-centring
+    recentred_steps: int = 1  # frame-by-frame steps on the re-centred targets, before the coupled solve
+    ground_weight: float = 100.0  # ground, per m^2 of a toe/heel point below z = 0
+    ground_model_margin: float = 0.005  # metres above the ground where the Gauss-Newton model already holds points
+    contact_height_weight: float = 5.0  # contact height, per m^2 of a planted point above the ground
+    contact_slide_weight: float = 200.0  # contact slide, per m^2 of planted-point slip per frame
+    velocity_weight: float = 0.01  # smoothness, per (rad/frame)^2 of joint steps: damps drift no target asks for
+    acceleration_weight: float = 0.04  # smoothness, per (rad/frame^2)^2: lower follows the rhythm, higher is smoother
+    root_acceleration_weight: float = 50.0  # smoothness, per (m/frame^2)^2 of the root: smooth contact switches
+    root_rotation_acceleration_weight: float = 5.0  # smoothness, per (rad/frame^2)^2 of the root orientation
+    root_velocity_weight: float = 60.0  # root speed, per (m/frame)^2 of root steps off the pelvis target's steps
+    posture_weight: float = 1e-4  # posture, per rad^2 from the default joint positions
+    self_collision_weight: float = 0.0  # self-contact, per m^2 of penetration; > 0 turns it on (slower)
+    joint_step_damping: float = 1e-3  # per rad^2, added to every joint's Gauss-Newton diagonal (singular knees)
+    per_frame_steps: int = 3  # frame-by-frame LM steps of the start (a cheap first guess)
     reseed_jumps: bool = True  # re-solve frames that jumped to another IK branch than their neighbours
-    max_steps: int = 20  # Gauss-Newton steps tried (rejected ones included)
+    max_steps: int = 20  # coupled steps tried, rejected ones included (twice as many while a foot is sunk)
     max_factorisations: int = 8  # block factorisations of the coupled matrix (the expensive part of a step)
-    max_sunk_factorisations: int = 12  # ... and while a foot point is deeper than max_penetration (twice the steps, too)
-    fresh_steps: int = 5  # the first steps each get a fresh factorisation ...
-    factor_reuse: int = 6  # ... later ones reuse one factor for up to this many extra steps
-    max_penetration: float = 0.004  # metres: a solve does not stop at the tolerance while a toe/heel point is deeper
-    # After the solve, raise the root wherever a toe/heel point is still below the ground, by
-    # that depth, blended over neighbouring frames (``lift_out_of_ground``): the ground term is
-    # a penalty, and where an ankle limit keeps a planted toe from reaching level (Berkeley's
-    # run, forefoot strike: 6.7 mm deep) the solve trades a few mm of depth for tracking.
-    lift_out_of_ground: bool = True
-    tolerance: float = 5e-3  # stop when a step lowers the cost by less than this fraction (1e-2: ~8 % faster, but up to 6 mm ground penetration left on G1)
-    initial_damping: float = 1e-3
-    # The tolerance is relative to max(cost, this x frames). Robot-length thigh and shank made the
-    # targets more reachable: final costs fell 2-3x (GR1T2's walk 7.9 -> 3.1), and a purely
-    # relative stop then chased ever smaller absolute gains (194 factorisations for the 36
-    # shipped-clip solves instead of 175). With the floor: 160, and medians on 36 held-out
-    # clips x 12 robots within 0.1 mm and 0.006 PCC of the floorless solve.
-    tolerance_floor_per_frame: float = 0.02
+    max_sunk_factorisations: int = 12  # ... while a toe/heel point is deeper than max_penetration
+    fresh_steps: int = 5  # the first coupled steps each get a fresh factorisation ...
+    factor_reuse: int = 6  # ... later ones reuse one factor for up to this many extra steps (chord steps)
+    max_penetration: float = 0.004  # metres: no stop at the tolerance while a toe/heel point is deeper
+    lift_out_of_ground: bool = True  # after the solve, raise the root where a foot point is still below ground
+    tolerance: float = 5e-3  # stop when a step lowers the cost by less than this fraction
+    initial_damping: float = 1e-3  # Levenberg-Marquardt damping, relative to the matrix diagonal
+    tolerance_floor_per_frame: float = 0.02  # the tolerance is relative to max(cost, this x frames)
 
     def with_smoothing(self, factor: float) -> "TeacherConfig":
         """The joints' velocity and acceleration weights scaled by ``factor`` (the root's are
         kept: they hold the root's speed profile and contact switches). Below 1 the labels follow
-        the capture's frame-scale detail more closely, at more jerk: on 432 held-out solves 0.5
-        and 0.25 took the walk/run activity PCC median 0.893 -> 0.896 / 0.901 at +26 / +58 %
-        jerk p95 (docs/teacher.md)."""
+        the capture's frame-scale detail more closely, at more jerk (figures: docs/teacher.md)."""
         if not factor > 0:
             raise ValueError(f"smoothing factor must be > 0, got {factor}")
         return dataclasses.replace(self, velocity_weight=self.velocity_weight * factor,
@@ -174,11 +153,9 @@ def warm_up(robot: Robot) -> None:
     TeacherSolver(robot).solve(targets)
 
 
-# The coupled matrix is stored and factorised in single precision: twice the SIMD width and half
-# the memory traffic in factor_blocks / solve_blocks, 5 % faster solves in all (paired timing, 12
-# robots x 3 clips, two runs). Costs, gradients and the accepted states stay double, so a
-# step's small error only changes which descent direction is tried (joints within 3e-3 rad,
-# keypoint error and activity PCC equal to 0.01 mm / 0.001 on those 36 solves).
+# The coupled matrix in single precision: twice the SIMD width and half the memory traffic of the
+# factorisation; costs, gradients and accepted states stay double, so its rounding only changes
+# which descent direction is tried (measured: docs/teacher.md).
 BLOCK_DTYPE = np.float32
 
 
@@ -188,8 +165,8 @@ class _BlockSystem:
     factorises it in place, and ``kernel.solve_blocks`` solves with the factor."""
 
     def __init__(self, frames: int, m: int, previous: "_BlockSystem | None" = None, dtype: type = BLOCK_DTYPE):
-        # One set of buffers per solve, rebuilt and factorised in place (a fresh 5-10 MB
-        # array per step cost ~1 ms in page faults).
+        # One set of buffers per solve, rebuilt and factorised in place (a fresh array per
+        # step costs page faults).
         if previous is not None and previous.diag.shape == (frames, m, m) and previous.diag.dtype == dtype:
             self.diag, self.near, self.far = previous.diag, previous.near, previous.far
         else:
@@ -205,6 +182,13 @@ class _BlockSystem:
 
 
 class TeacherSolver:
+    """The teacher for one robot: ``solve`` turns a clip's ``TeacherTargets`` into a robot trajectory.
+
+    Built once per robot and configuration (weights per unknown, the compiled tree, which
+    unknowns the coupled solve carries); ``solve`` may then run on any number of clips. The cost
+    terms are in the table at the top of this module, the schedule in ``_solve``.
+    """
+
     def __init__(self, robot: Robot, config: TeacherConfig = TeacherConfig(),
                  tracked_points: np.ndarray | None = None):
         self.robot = robot
@@ -218,8 +202,7 @@ class TeacherSolver:
         self.w_rot = config.orientation_weight * robot.orientation_weights  # the frame-by-frame start
         self.w_rot_coupled = self.w_rot  # the coupled solve
         if config.recentre_orientations:
-            # Legs keep their weight: theirs fight the planted-foot and ground terms (x3 raised
-            # the jerk p95 of 24 held-out walks/runs by 6-17 %, and activity PCC moved both ways).
+            # Legs keep their weight: theirs fight the planted-foot and ground terms (docs/teacher.md).
             legs = np.array([SEGMENT_OF_JOINT.get(j) == "legs" for j in robot.mapped_smpl_joints])
             self.w_rot_coupled = self.w_rot * np.where(legs, 1.0, config.upper_body_orientation_gain)
         self.foot_ids = np.repeat(robot.foot_body_ids, 2)  # left toe, left heel, right toe, right heel
@@ -280,26 +263,29 @@ class TeacherSolver:
                 "foot_pos": np.empty((frames, 4, 3)), "foot_jxy": np.empty((frames, 4, 2, n)),
                 "keypoint_error": np.empty(frames)}
 
+    def _frame_terms_of(self, targets: TeacherTargets, w_rot: np.ndarray) -> kernel.FrameTerms:
+        """What the per-frame terms track, as the compiled kernels take it, with orientation weights w_rot."""
+        cfg = self.config
+        return kernel.FrameTerms(
+            map_ids=self.robot.map_body_ids, points=self.tracked_points, w_pos=self.w_pos, w_rot=w_rot,
+            target_pos=targets.positions, target_rot=targets.rotations, foot_ids=self.foot_ids,
+            foot_points=self.foot_points, planted=targets.planted_points(), ground_weight=cfg.ground_weight,
+            ground_margin=cfg.ground_model_margin, contact_weight=cfg.contact_height_weight,
+            posture_weight=cfg.posture_weight, posture=self.posture)
+
     def _frame_terms(self, targets: TeacherTargets, p, rot, q, build: int, work: dict[str, np.ndarray]) -> np.ndarray:
         """The per-frame terms into ``work`` (compiled kernel); returns the planted mask (T, 4)."""
-        cfg, c = self.config, self.compiled
-        planted = targets.planted_points()  # (T, 4): left toe, left heel, right toe, right heel
-        kernel.evaluate_frames(
-            build, c.parent, c.fk_kind, c.body_pos, c.body_rot, c.joint_start, c.joint_end, c.joint_hinge,
-            c.joint_axis, c.joint_anchor, c.joint_ref, c.root_body, c.column_ptr, c.columns, p, rot, q,
-            self.robot.map_body_ids, self.tracked_points, self.w_pos, self.w_rot_coupled, targets.positions,
-            targets.rotations, self.foot_ids, self.foot_points, planted, cfg.ground_weight,
-            cfg.ground_model_margin, cfg.contact_height_weight, cfg.posture_weight, self.posture,
-            work["cost"], work["hess"], work["grad"], work["foot_pos"], work["foot_jxy"],
-            work["keypoint_error"])
-        return planted
+        terms = self._frame_terms_of(targets, self.w_rot_coupled)
+        kernel.evaluate_frames(build, self.compiled, terms, p, rot, q, work["cost"], work["hess"], work["grad"],
+                               work["foot_pos"], work["foot_jxy"], work["keypoint_error"])
+        return terms.planted  # (T, 4): left toe, left heel, right toe, right heel
 
     def _evaluate(self, targets: TeacherTargets, p, rot, q, build: int, work: dict[str, np.ndarray] | None = None):
         """Cost, and the gradient (build >= GRADIENT) and the normal-matrix blocks in ``work``
         (build == HESSIAN, see ``_assemble``).
 
-        Per-frame terms (tracking, ground, contact height, posture) and planted-foot sliding run
-        in the compiled kernels (``kernel.py``), and so do the smoothness terms (``kernel.smoothness``).
+        Every term runs in the compiled kernels (the table at the top of this module), but for
+        the opt-in self-contact.
         """
         cfg, c = self.config, self.compiled
         work = work if work is not None else self._workspace(len(p))
@@ -345,19 +331,13 @@ class TeacherSolver:
         brings every frame close to its own IK optimum, so the coupled solve that follows starts
         near the answer. State row i tracks target frame rows[i] (default: frame i). Returns the
         new state and each row's cost."""
-        cfg, c = self.config, self.compiled
+        cfg = self.config
         p, rot, q = (np.ascontiguousarray(a, dtype=float) for a in (p, rot, q))  # updated in place
         rows = np.arange(len(p), dtype=np.int64) if rows is None else np.asarray(rows, dtype=np.int64)
-        planted = targets.planted_points()
+        terms = self._frame_terms_of(targets, self.w_rot if w_rot is None else w_rot)
         cost = np.empty(len(p))
-        kernel.per_frame_steps(
-            cfg.per_frame_steps if steps is None else steps, rows, c.parent, c.fk_kind, c.body_pos,
-            c.body_rot, c.joint_start, c.joint_end, c.joint_hinge, c.joint_axis, c.joint_anchor, c.joint_ref,
-            c.root_body, c.column_ptr, c.columns, p, rot, q, self.robot.map_body_ids, self.tracked_points,
-            self.w_pos, self.w_rot if w_rot is None else w_rot, targets.positions, targets.rotations,
-            self.foot_ids, self.foot_points, planted, cfg.ground_weight, cfg.ground_model_margin,
-            cfg.contact_height_weight, cfg.posture_weight, self.posture, self.lower, self.upper, self.solved, self.absolute_damping,
-            cfg.initial_damping, cost)
+        kernel.per_frame_steps(cfg.per_frame_steps if steps is None else steps, rows, self.compiled, terms, p, rot, q,
+                               self.lower, self.upper, self.solved, self.absolute_damping, cfg.initial_damping, cost)
         return p, rot, q, cost
 
     @staticmethod
@@ -417,29 +397,21 @@ class TeacherSolver:
         points. An orientation term that fights that offset is a constant pull against the
         positions; once it is removed, the term carries the human's rotation *changes*, which
         is what the activity PCC measures. The start is position-driven (orientation weights
-        0.002-0.02), so it shows where the positions put each link. Measured on 24 held-out walks
-        and runs x 12 robots (with the robot-length thigh and shank, docs/teacher.md): keypoint
-        error lower on 11 robots, activity PCC higher on 10 (Atlas 0.74 -> 0.86, Berkeley 0.62 ->
-        0.73, OP3 0.75 -> 0.82)."""
-        c = self.compiled
+        0.002-0.02), so it shows where the positions put each link (measured: docs/teacher.md)."""
         summed = np.empty((len(self.robot.map_body_ids), 3, 3))
-        kernel.summed_rotation_offsets(c.parent, c.fk_kind, c.body_pos, c.body_rot, c.joint_start, c.joint_end,
-                                       c.joint_hinge, c.joint_axis, c.joint_anchor, c.joint_ref, c.root_body,
-                                       p, rot, q, self.robot.map_body_ids, targets.rotations, summed)
+        kernel.summed_rotation_offsets(self.compiled, p, rot, q, self.robot.map_body_ids, targets.rotations, summed)
         offset = geo.nearest_rotation(summed)  # (M, 3, 3): the chordal mean of the summed offsets
         # Feet keep the human's heading (``targets.head_feet_along_human_feet``): only the
         # swing of their offset (the tilt of the sole normal) is removed, not its twist about
         # the normal. The positions turn a robot foot with its knee plane, and no robot here
         # has the human's tibial torsion, so the start's feet point inward of the human's and
-        # the full offset put that toe-in back (median over 432 held-out solves: 7.4 deg with
-        # the full offset, 5.6 with its swing only; docs/teacher.md).
+        # the full offset put that toe-in back (docs/teacher.md).
         for side, foot in enumerate(self.robot.foot_body_ids):
             for m in np.flatnonzero(self.robot.map_body_ids == foot):
                 offset[m] = geo.swing(offset[m], self.robot.sole_frames[side][:, 2])
         rotations = np.ascontiguousarray(targets.rotations @ offset)
         # The foot targets are levelled again while planted (flat soles, see
-        # ``level_planted_feet``): re-centring brought back the start's mean roll (Apollo's
-        # planted soles rolled 17-19 deg on whole takes, 3-6 before).
+        # ``level_planted_feet``): re-centring brought back the start's mean roll of the soles.
         level_planted_feet(rotations, self.robot, targets.contacts, targets.fps)
         return dataclasses.replace(targets, rotations=rotations)
 
@@ -447,7 +419,8 @@ class TeacherSolver:
         """(T, n) unknowns to hold: joints at a limit whose descent direction points outward."""
         g_dof = grad[:, 6:]
         held = np.zeros(grad.shape, dtype=bool)
-        held[:, 6:] = ((q <= self.lower + 1e-9) & (g_dof > 0.0)) | ((q >= self.upper - 1e-9) & (g_dof < 0.0))
+        held[:, 6:] = (((q <= self.lower + kernel.AT_LIMIT) & (g_dof > 0.0))
+                       | ((q >= self.upper - kernel.AT_LIMIT) & (g_dof < 0.0)))
         return held
 
     def _factorise(self, work: dict[str, np.ndarray], grad: np.ndarray, q: np.ndarray, damping: float):
@@ -478,17 +451,31 @@ class TeacherSolver:
 
     def solve(self, targets: TeacherTargets) -> RobotTrajectory:
         # One BLAS thread: these per-frame matrices are small, and OpenBLAS threads only spin
-        # (measured 0.60 s CPU with 1 thread vs 1.15 s with 2, same wall time); the parallelism
-        # is across robots, one process each (teacher.batch).
+        # (twice the CPU time, the same wall time); the parallelism is across robots, one
+        # process each (teacher.batch).
         with _thread_pools().limit(limits=1):
             return self._solve(targets)
 
     def _solve(self, targets: TeacherTargets) -> RobotTrajectory:
+        """The three phases: the frame-by-frame start, the coupled solve, the lift."""
+        targets, p, rot, q = self._start(targets)
+        work = self._workspace(len(p))
+        state = self._coupled_solve(targets, p, rot, q, work)
+        p, error = self._lifted(targets, state, work)
+        return RobotTrajectory(
+            robot=self.robot.name, fps=targets.fps, root_pos=p, root_quat_wxyz=geo.matrix_to_quat_wxyz(state.rot),
+            dof_pos=state.q, joint_names=self.robot.joint_names, joint_range=self.robot.joint_ranges.copy(),
+            keypoint_error_m=error, source="teacher",
+        )
+
+    def _start(self, targets: TeacherTargets) -> tuple[TeacherTargets, np.ndarray, np.ndarray, np.ndarray]:
+        """Phase 1, every frame on its own: from the human pelvis pose and the default posture, a
+        few frame-by-frame steps; frames that jumped IK branch re-solved from their neighbours;
+        the orientation targets re-centred on the result and one more step on them. Returns the
+        (possibly re-centred) targets and the state."""
         cfg = self.config
         p, rot, q = self._initial_state(targets)
         q = np.clip(q, self.lower, self.upper)
-        damping = cfg.initial_damping
-        work = self._workspace(len(p))
         p, rot, q, costs = self._per_frame_start(targets, p, rot, q)
         if cfg.reseed_jumps:
             p, rot, q = self._reseed_jumps(targets, p, rot, q, costs)
@@ -496,95 +483,162 @@ class TeacherSolver:
             targets = self._recentred(targets, p, rot, q)
             if cfg.recentred_steps:
                 p, rot, q, _ = self._per_frame_start(targets, p, rot, q, cfg.recentred_steps, w_rot=self.w_rot_coupled)
+        return targets, p, rot, q
+
+    def _coupled_solve(self, targets: TeacherTargets, p, rot, q, work: dict[str, np.ndarray]) -> "_CoupledState":
+        """Phase 2, the whole clip at once: Levenberg-Marquardt steps on the block-pentadiagonal
+        system until a step gains less than the tolerance or the step / factorisation budget is
+        spent. Each step: a factor if none is current (``_refactorise``), its Newton step, a
+        line search (``_line_search``), then the accepted step's bookkeeping (``_accept``) or
+        the rejected one's (``_reject``)."""
+        cfg = self.config
         cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN, work=work)
-        error = work["keypoint_error"].copy()  # per frame, of the current state (the compiled kernel's FK)
-        lowest = work["foot_pos"][:, :, 2].min(axis=1)  # per frame, the current state's lowest toe/heel point
-        have_hessian, fresh = True, False
-        cost_floor = max(1e-12, cfg.tolerance_floor_per_frame * len(p))
-        factor, frozen, reuses, factorisations, accepted = None, np.zeros(0, dtype=np.int64), 0, 0, 0
-        sunk = False  # a toe/heel point deeper than max_penetration after the last accepted step
+        state = _CoupledState(p=p, rot=rot, q=q, cost=cost, grad=grad, error=work["keypoint_error"].copy(),
+                              lowest=work["foot_pos"][:, :, 2].min(axis=1), damping=cfg.initial_damping,
+                              cost_floor=max(1e-12, cfg.tolerance_floor_per_frame * len(p)))
         for step in range(2 * cfg.max_steps):
-            if step >= cfg.max_steps and not sunk:
+            if step >= cfg.max_steps and not state.sunk:
                 break
-            if factor is None:
-                if factorisations >= (cfg.max_sunk_factorisations if sunk else cfg.max_factorisations):
-                    break
-                if not have_hessian:
-                    cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN, work=work)
-                    have_hessian = True
-                factor, frozen, damping = self._factorise(work, grad, q, damping)
-                reuses, factorisations, fresh = 0, factorisations + 1, True
-                if factor is None:
-                    break
-            flat_grad = grad[:, self.solved].ravel()  # a copy: grad itself is kept
-            flat_grad[frozen] = 0.0
-            delta = np.zeros((len(p), self.n))
-            delta[:, self.solved] = factor.solve(-flat_grad.reshape(len(p), len(self.solved)))
-            # Backtracking along the step before giving up on it: the direction is a descent
-            # direction (the damped matrix is positive definite), and a cost evaluation is
-            # ~10x cheaper than the factorisation a more damped step would need.
-            # A stale factor's step that fails at full length is not worth shortening: the
-            # fresh factorisation it falls back to is what the shortened steps failed to beat.
-            # While every accepted step gets a fresh factorisation anyway (the first
-            # fresh_steps), the full-length trial builds the Gauss-Newton blocks at once,
-            # saving the cost-only evaluation before them, unless the model predicts a gain
-            # under the tolerance: the solve then stops after this step (the gain it predicts,
-            # -g.delta, was within a factor 0.5-1 of the actual one on the last steps of the
-            # shipped clips' solves), and the blocks would go unused.
-            predicted_gain = -float(flat_grad @ delta[:, self.solved].ravel()) / max(cost, cost_floor)
-            speculate = fresh and accepted + 1 < cfg.fresh_steps and predicted_gain >= cfg.tolerance
-            for scale in (1.0, 0.5, 0.25) if fresh else (1.0,):
-                candidate = self._step(p, rot, q, delta, scale)
-                build = HESSIAN if speculate and scale == 1.0 else COST
-                new_cost, new_grad = self._evaluate(targets, *candidate, build=build, work=work)
-                have_hessian = have_hessian and build == COST  # the blocks in work are the candidate's now
-                if new_cost < cost:
-                    break
-            if not new_cost < cost:
-                # A stale factor is refreshed at the same damping; a fresh one that still
-                # fails gets more damping (Levenberg-Marquardt).
-                if fresh:
-                    damping *= 10.0
-                factor = None
-                continue
-            if scale < 1.0 and fresh:
-                damping *= 4.0  # the model over-reached: damp the next factorisation more
-            improvement = (cost - new_cost) / max(cost, cost_floor)
-            p, rot, q = candidate
-            error = work["keypoint_error"].copy()  # from the evaluation of the accepted state
-            lowest = work["foot_pos"][:, :, 2].min(axis=1)
-            accepted += 1
-            # The tolerance is relative to the whole clip's cost, in which one frame's foot
-            # pushed into the ground hardly counts (17.6 mm on one frame of GR1T2's walk was
-            # 0.03 % of it): such a solve goes on, with a few more factorisations allowed.
-            sunk = lowest.min() < -cfg.max_penetration
-            if fresh and scale == 1.0 and improvement < cfg.tolerance and not sunk:
-                cost = new_cost
+            if state.factor is None and not self._refactorise(targets, state, work):
                 break
-            # A chord method: far from the optimum (the first fresh_steps) every step gets a
-            # fresh factorisation; after that one factor serves further steps (one triangular
-            # solve and a gradient each, no Hessian) until a step gains less than the
-            # tolerance, or factor_reuse steps, and only then is the matrix rebuilt.
-            reuses += 1
-            refresh = (accepted < cfg.fresh_steps or reuses > cfg.factor_reuse
-                       or (not fresh and improvement < cfg.tolerance))
-            if refresh:
-                factor = None
-                damping = max(damping / 3.0, 1e-7)
-            if refresh and build == HESSIAN and scale == 1.0:
-                cost, grad = new_cost, new_grad  # built with the trial step
-            else:
-                cost, grad = self._evaluate(targets, p, rot, q, build=HESSIAN if refresh else GRADIENT, work=work)
-            have_hessian, fresh = refresh, False
-        if cfg.lift_out_of_ground:
-            lift = lift_out_of_ground(lowest, targets.fps)
-            if lift.any():
-                p = p.copy()
-                p[:, 2] += lift
-                self._evaluate(targets, p, rot, q, build=COST, work=work)
-                error = work["keypoint_error"].copy()
-        return RobotTrajectory(
-            robot=self.robot.name, fps=targets.fps, root_pos=p, root_quat_wxyz=geo.matrix_to_quat_wxyz(rot),
-            dof_pos=q, joint_names=self.robot.joint_names, joint_range=self.robot.joint_ranges.copy(),
-            keypoint_error_m=error, source="teacher",
-        )
+            trial = self._line_search(targets, state, work)
+            if not trial.cost < state.cost:
+                self._reject(state)
+            elif self._accept(targets, state, trial, work):
+                break
+        return state
+
+    def _refactorise(self, targets: TeacherTargets, state: "_CoupledState", work: dict[str, np.ndarray]) -> bool:
+        """A fresh factor of the damped matrix at the accepted state, unless the budget is spent
+        (max_factorisations; max_sunk_factorisations while a foot is sunk) or no damping makes it
+        positive definite: then False, and the solve ends."""
+        cfg = self.config
+        if state.factorisations >= (cfg.max_sunk_factorisations if state.sunk else cfg.max_factorisations):
+            return False
+        if not state.have_hessian:
+            state.cost, state.grad = self._evaluate(targets, state.p, state.rot, state.q, build=HESSIAN, work=work)
+            state.have_hessian = True
+        state.factor, state.frozen, state.damping = self._factorise(work, state.grad, state.q, state.damping)
+        state.reuses, state.factorisations, state.fresh = 0, state.factorisations + 1, True
+        return state.factor is not None
+
+    def _line_search(self, targets: TeacherTargets, state: "_CoupledState", work: dict[str, np.ndarray]) -> "_Trial":
+        """The Newton step of the current factor, tried at full length and, with a fresh factor,
+        halved twice: the first that lowers the cost, else the last one tried.
+
+        A fresh factor's step is a descent direction (the damped matrix is positive definite), and
+        a cost evaluation is ~10x cheaper than the factorisation a more damped step would need; a
+        stale factor's step that fails at full length falls back to a fresh factor instead. While
+        every accepted step gets a fresh factor anyway (the first fresh_steps), the full-length
+        trial builds the Gauss-Newton blocks at once (speculates), saving the cost-only evaluation
+        before them, unless the model's predicted gain -g.delta is under the tolerance: the solve
+        then stops after this step, and the blocks would go unused."""
+        cfg = self.config
+        flat_grad = state.grad[:, self.solved].ravel()  # a copy: grad itself is kept
+        flat_grad[state.frozen] = 0.0
+        delta = np.zeros((len(state.p), self.n))
+        delta[:, self.solved] = state.factor.solve(-flat_grad.reshape(len(state.p), len(self.solved)))
+        predicted_gain = -float(flat_grad @ delta[:, self.solved].ravel()) / max(state.cost, state.cost_floor)
+        speculate = state.fresh and state.accepted + 1 < cfg.fresh_steps and predicted_gain >= cfg.tolerance
+        for scale in (1.0, 0.5, 0.25) if state.fresh else (1.0,):
+            candidate = self._step(state.p, state.rot, state.q, delta, scale)
+            build = HESSIAN if speculate and scale == 1.0 else COST
+            cost, grad = self._evaluate(targets, *candidate, build=build, work=work)
+            state.have_hessian = state.have_hessian and build == COST  # the blocks in work are the candidate's now
+            if cost < state.cost:
+                break
+        return _Trial(candidate, scale, build, cost, grad)
+
+    @staticmethod
+    def _reject(state: "_CoupledState") -> None:
+        """A step that lowered no cost: a stale factor is refreshed at the same damping, a fresh
+        one that still failed gets more damping (Levenberg-Marquardt)."""
+        if state.fresh:
+            state.damping *= 10.0
+        state.factor = None
+
+    def _accept(self, targets: TeacherTargets, state: "_CoupledState", trial: "_Trial",
+                work: dict[str, np.ndarray]) -> bool:
+        """Take the trial step; True where the solve has converged (a fresh full step gained less
+        than the tolerance, with no foot sunk). Otherwise decide whether the next step reuses the
+        factor (chord method: after the first fresh_steps, one factor serves further steps, one
+        triangular solve and a gradient each, until a step gains less than the tolerance or
+        factor_reuse steps) and evaluate what it needs."""
+        cfg = self.config
+        if trial.scale < 1.0 and state.fresh:
+            state.damping *= 4.0  # the model over-reached: damp the next factorisation more
+        improvement = (state.cost - trial.cost) / max(state.cost, state.cost_floor)
+        state.p, state.rot, state.q = trial.state
+        state.error = work["keypoint_error"].copy()  # from the evaluation of the accepted state
+        state.lowest = work["foot_pos"][:, :, 2].min(axis=1)
+        state.accepted += 1
+        # The tolerance is relative to the whole clip's cost, in which one frame's foot pushed
+        # into the ground hardly counts: such a solve goes on, with a few more factorisations.
+        state.sunk = state.lowest.min() < -cfg.max_penetration
+        if state.fresh and trial.scale == 1.0 and improvement < cfg.tolerance and not state.sunk:
+            state.cost = trial.cost
+            return True
+        state.reuses += 1
+        refresh = (state.accepted < cfg.fresh_steps or state.reuses > cfg.factor_reuse
+                   or (not state.fresh and improvement < cfg.tolerance))
+        if refresh:
+            state.factor = None
+            state.damping = max(state.damping / 3.0, 1e-7)
+        if refresh and trial.build == HESSIAN and trial.scale == 1.0:
+            state.cost, state.grad = trial.cost, trial.grad  # built with the trial step
+        else:
+            state.cost, state.grad = self._evaluate(targets, state.p, state.rot, state.q,
+                                                    build=HESSIAN if refresh else GRADIENT, work=work)
+        state.have_hessian, state.fresh = refresh, False
+        return False
+
+    def _lifted(self, targets: TeacherTargets, state: "_CoupledState",
+                work: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Phase 3: the root positions raised wherever a toe/heel point is still below the ground
+        (``lift_out_of_ground``; the ground term is a penalty, and where an ankle limit keeps a
+        planted toe from reaching level the solve trades a few mm of depth for tracking), and the
+        keypoint error of the result."""
+        if not self.config.lift_out_of_ground:
+            return state.p, state.error
+        lift = lift_out_of_ground(state.lowest, targets.fps)
+        if not lift.any():
+            return state.p, state.error
+        p = state.p.copy()
+        p[:, 2] += lift
+        self._evaluate(targets, p, state.rot, state.q, build=COST, work=work)
+        return p, work["keypoint_error"].copy()
+
+
+@dataclass
+class _CoupledState:
+    """Where the coupled solve stands: the accepted state, its cost and gradient, and the
+    schedule's damping, factor and counters."""
+
+    p: np.ndarray  # (T, 3) root positions
+    rot: np.ndarray  # (T, 3, 3) root orientations
+    q: np.ndarray  # (T, N) joint positions
+    cost: float
+    grad: np.ndarray  # (T, n)
+    error: np.ndarray  # (T,) keypoint error, metres
+    lowest: np.ndarray  # (T,) lowest toe/heel point, metres above the ground
+    damping: float  # Levenberg-Marquardt damping of the next factorisation
+    cost_floor: float  # the tolerance is relative to max(cost, cost_floor)
+    factor: "_BlockSystem | None" = None  # the factor steps are taken with; None: factorise first
+    frozen: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # unknowns held by the factor
+    reuses: int = 0  # steps taken with the current factor
+    factorisations: int = 0
+    accepted: int = 0  # accepted steps
+    fresh: bool = False  # the factor is of the accepted state (no chord step taken with it yet)
+    have_hessian: bool = True  # ``work`` holds the accepted state's normal-matrix blocks
+    sunk: bool = False  # a toe/heel point deeper than max_penetration
+
+
+@dataclass
+class _Trial:
+    """The last step the line search tried: the state, its length, what its evaluation built."""
+
+    state: tuple[np.ndarray, np.ndarray, np.ndarray]
+    scale: float
+    build: int
+    cost: float
+    grad: np.ndarray | None

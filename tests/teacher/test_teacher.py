@@ -95,12 +95,12 @@ def test_block_factor_solves_like_dense(frames, n, dtype, tolerance):
 
 
 def _solve_frames(hess, grad, damping, floor, frozen, solved, delta):
-    """kernel._solve_chunk over all frames, FRAME_CHUNK at a time (as kernel.per_frame_steps runs it)."""
+    """kernel.solve_chunk over all frames, FRAME_CHUNK at a time (as kernel.per_frame_steps runs it)."""
     m, chunk = len(solved), kernel.FRAME_CHUNK
     work = np.empty((m, m, chunk)), np.empty((m, chunk)), np.empty(chunk, dtype=bool)
     for start in range(0, len(hess), chunk):
         part = slice(start, start + chunk)
-        kernel._solve_chunk(hess[part], grad[part], damping[part], floor, frozen[part], solved, delta[part], *work)
+        kernel.solve_chunk(hess[part], grad[part], damping[part], floor, frozen[part], solved, delta[part], *work)
 
 
 def test_per_frame_solves_equal_dense():
