@@ -59,7 +59,7 @@ from adamorph.teacher.targets import SEGMENT_OF_JOINT, TeacherTargets, level_pla
 # measurements behind these values are in docs/teacher.md.
 RESEED_JUMP_RADPS = 12.0  # a joint step faster than this (rad/s) ...
 RESEED_SPIKE = 2.0  # ... and this many times its steps before and after is a jump, not a fast motion
-RESEED_SLACK = 0.05  # how much higher a frame's own cost may get to stay on its neighbour's branch (more let feet sink)
+RESEED_SLACK = 0.05  # how much more a frame's own cost may get on its neighbour's branch (more: feet sink)
 RESEED_SWEEPS = 2  # forward + backward pass pairs
 RESEED_SPAN = 60  # frames one front walks at most: long enough for a forearm twist jump to be walked out
 RESEED_STEPS = 2  # LM steps per re-solved frame
@@ -74,21 +74,21 @@ class TeacherConfig:
     position_weight: float = 1.0  # tracking, per m^2, times each body's weight in the robot file
     root_position_gain: float = 5.0  # times position_weight on the root body: keeps the trajectory's rhythm
     orientation_weight: float = 0.02  # tracking, per rad^2, times each body's weight in the robot file
-    recentre_orientations: bool = True  # re-centre orientation targets on the start (TeacherSolver._recentred)
-    upper_body_orientation_gain: float = 2.0  # times orientation_weight for pelvis, trunk and arms after re-centring
+    recentre_orientations: bool = True  # re-centre orientation targets on the start (``_recentred``)
+    upper_body_orientation_gain: float = 2.0  # times orientation_weight on pelvis, trunk, arms once re-centred
     recentred_steps: int = 1  # frame-by-frame steps on the re-centred targets, before the coupled solve
     ground_weight: float = 100.0  # ground, per m^2 of a toe/heel point below z = 0
-    ground_model_margin: float = 0.005  # metres above the ground where the Gauss-Newton model already holds points
+    ground_model_margin: float = 0.005  # metres above the ground where the LM model already holds points
     contact_height_weight: float = 5.0  # contact height, per m^2 of a planted point above the ground
     contact_slide_weight: float = 200.0  # contact slide, per m^2 of planted-point slip per frame
-    velocity_weight: float = 0.01  # smoothness, per (rad/frame)^2 of joint steps: damps drift no target asks for
-    acceleration_weight: float = 0.04  # smoothness, per (rad/frame^2)^2: lower follows the rhythm, higher is smoother
-    root_acceleration_weight: float = 50.0  # smoothness, per (m/frame^2)^2 of the root: smooth contact switches
+    velocity_weight: float = 0.01  # smoothness, per (rad/frame)^2 of joint steps: damps untracked drift
+    acceleration_weight: float = 0.04  # smoothness, per (rad/frame^2)^2: lower follows rhythm, higher smoother
+    root_acceleration_weight: float = 50.0  # smoothness, per (m/frame^2)^2 of the root: smooth contact switch
     root_rotation_acceleration_weight: float = 5.0  # smoothness, per (rad/frame^2)^2 of the root orientation
-    root_velocity_weight: float = 60.0  # root speed, per (m/frame)^2 of root steps off the pelvis target's steps
+    root_velocity_weight: float = 60.0  # root speed, per (m/frame)^2 of root steps off the pelvis target's
     posture_weight: float = 1e-4  # posture, per rad^2 from the default joint positions
     self_collision_weight: float = 0.0  # self-contact, per m^2 of penetration; > 0 turns it on (slower)
-    joint_step_damping: float = 1e-3  # per rad^2, added to every joint's Gauss-Newton diagonal (singular knees)
+    joint_step_damping: float = 1e-3  # per rad^2 on every joint's Gauss-Newton diagonal (straight knees)
     per_frame_steps: int = 3  # frame-by-frame LM steps of the start (a cheap first guess)
     reseed_jumps: bool = True  # re-solve frames that jumped to another IK branch than their neighbours
     max_steps: int = 20  # coupled steps tried, rejected ones included (twice as many while a foot is sunk)
@@ -97,7 +97,7 @@ class TeacherConfig:
     fresh_steps: int = 5  # the first coupled steps each get a fresh factorisation ...
     factor_reuse: int = 6  # ... later ones reuse one factor for up to this many extra steps (chord steps)
     max_penetration: float = 0.004  # metres: no stop at the tolerance while a toe/heel point is deeper
-    lift_out_of_ground: bool = True  # after the solve, raise the root where a foot point is still below ground
+    lift_out_of_ground: bool = True  # after the solve, raise the root where a foot point is below ground
     tolerance: float = 5e-3  # stop when a step lowers the cost by less than this fraction
     initial_damping: float = 1e-3  # Levenberg-Marquardt damping, relative to the matrix diagonal
     tolerance_floor_per_frame: float = 0.02  # the tolerance is relative to max(cost, this x frames)
@@ -336,8 +336,9 @@ class TeacherSolver:
         rows = np.arange(len(p), dtype=np.int64) if rows is None else np.asarray(rows, dtype=np.int64)
         terms = self._frame_terms_of(targets, self.w_rot if w_rot is None else w_rot)
         cost = np.empty(len(p))
-        kernel.per_frame_steps(cfg.per_frame_steps if steps is None else steps, rows, self.compiled, terms, p, rot, q,
-                               self.lower, self.upper, self.solved, self.absolute_damping, cfg.initial_damping, cost)
+        kernel.per_frame_steps(cfg.per_frame_steps if steps is None else steps, rows, self.compiled, terms,
+                               p, rot, q, self.lower, self.upper, self.solved, self.absolute_damping,
+                               cfg.initial_damping, cost)
         return p, rot, q, cost
 
     @staticmethod
@@ -485,7 +486,8 @@ class TeacherSolver:
                 p, rot, q, _ = self._per_frame_start(targets, p, rot, q, cfg.recentred_steps, w_rot=self.w_rot_coupled)
         return targets, p, rot, q
 
-    def _coupled_solve(self, targets: TeacherTargets, p, rot, q, work: dict[str, np.ndarray]) -> "_CoupledState":
+    def _coupled_solve(self, targets: TeacherTargets, p, rot, q,
+                       work: dict[str, np.ndarray]) -> "_CoupledState":
         """Phase 2, the whole clip at once: Levenberg-Marquardt steps on the block-pentadiagonal
         system until a step gains less than the tolerance or the step / factorisation budget is
         spent. Each step: a factor if none is current (``_refactorise``), its Newton step, a
@@ -508,7 +510,8 @@ class TeacherSolver:
                 break
         return state
 
-    def _refactorise(self, targets: TeacherTargets, state: "_CoupledState", work: dict[str, np.ndarray]) -> bool:
+    def _refactorise(self, targets: TeacherTargets, state: "_CoupledState",
+                     work: dict[str, np.ndarray]) -> bool:
         """A fresh factor of the damped matrix at the accepted state, unless the budget is spent
         (max_factorisations; max_sunk_factorisations while a foot is sunk) or no damping makes it
         positive definite: then False, and the solve ends."""
@@ -522,7 +525,8 @@ class TeacherSolver:
         state.reuses, state.factorisations, state.fresh = 0, state.factorisations + 1, True
         return state.factor is not None
 
-    def _line_search(self, targets: TeacherTargets, state: "_CoupledState", work: dict[str, np.ndarray]) -> "_Trial":
+    def _line_search(self, targets: TeacherTargets, state: "_CoupledState",
+                     work: dict[str, np.ndarray]) -> "_Trial":
         """The Newton step of the current factor, tried at full length and, with a fresh factor,
         halved twice: the first that lowers the cost, else the last one tried.
 
@@ -544,7 +548,7 @@ class TeacherSolver:
             candidate = self._step(state.p, state.rot, state.q, delta, scale)
             build = HESSIAN if speculate and scale == 1.0 else COST
             cost, grad = self._evaluate(targets, *candidate, build=build, work=work)
-            state.have_hessian = state.have_hessian and build == COST  # the blocks in work are the candidate's now
+            state.have_hessian = state.have_hessian and build == COST  # work's blocks are the candidate's now
             if cost < state.cost:
                 break
         return _Trial(candidate, scale, build, cost, grad)
@@ -624,7 +628,7 @@ class _CoupledState:
     damping: float  # Levenberg-Marquardt damping of the next factorisation
     cost_floor: float  # the tolerance is relative to max(cost, cost_floor)
     factor: "_BlockSystem | None" = None  # the factor steps are taken with; None: factorise first
-    frozen: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # unknowns held by the factor
+    frozen: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # held by the factor
     reuses: int = 0  # steps taken with the current factor
     factorisations: int = 0
     accepted: int = 0  # accepted steps
