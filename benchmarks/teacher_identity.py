@@ -42,16 +42,22 @@ def write(out_dir: Path, workers: int | None) -> None:
         print(f"{clip.stem}: {time.perf_counter() - start:.1f} s -> {target}")
 
 
+def numba_target_cpu() -> str:
+    """The CPU numba compiles for: NUMBA_CPU_NAME, else the host's."""
+    import llvmlite.binding  # noqa: PLC0415
+    import numba  # noqa: PLC0415
+
+    return numba.config.CPU_NAME or llvmlite.binding.get_host_cpu_name()
+
+
 def write_fixture(path: Path) -> None:
     """root_pos, root_quat_wxyz, dof_pos of every FIXTURE_ROBOTS x FIXTURE_CLIPS solve, plus the CPU
     that produced them (the reassociated float32 kernels round differently on other SIMD widths)."""
-    import llvmlite.binding  # noqa: PLC0415
-
     from adamorph.motion.load import load_motion  # noqa: PLC0415
     from adamorph.robots.registry import get_robot  # noqa: PLC0415
     from adamorph.teacher import retarget_with_teacher  # noqa: PLC0415
 
-    arrays: dict[str, np.ndarray] = {"cpu": np.array(llvmlite.binding.get_host_cpu_name())}
+    arrays: dict[str, np.ndarray] = {"cpu": np.array(numba_target_cpu())}
     for clip_name in FIXTURE_CLIPS:
         clip = load_motion(REPO / "examples/data" / f"{clip_name}.bvh")
         for robot_name in FIXTURE_ROBOTS:
