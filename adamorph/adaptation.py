@@ -1,7 +1,7 @@
 """``adamorph adapt``: a new robot in a trained checkpoint, in minutes, without retraining.
 
     corpus clips of the checkpoint's training split (a subset) --teacher--> labels for the new robot
-    --train its prompt bank + output head only (``model.adapt``)--> NEW_CKPT = old robots unchanged + new
+    --train its prompt bank + output head only (``model.extend``)--> NEW_CKPT = old robots unchanged + new
 
 The labelling uses the dataset build (resumable, one process per core) into WORK/train and
 WORK/validation (validation clips come from the checkpoint's own held-out split, so the new
@@ -22,7 +22,7 @@ from adamorph.dataset.build import build_dataset, clip_ids, find_sources
 from adamorph.dataset.format import INDEX_FILE
 from adamorph.errors import InputError
 from adamorph.model.checkpoint import Checkpoint, export_checkpoint
-from adamorph.model.data import TrainingSet
+from adamorph.model.training_set import TrainingSet
 from adamorph.model.train import TrainConfig, Trainer
 from adamorph.robots.registry import get_robot, registry_hash
 

@@ -49,7 +49,7 @@ def train(dataset_dir: Path, run_dir: Path, config_name: str, steps: int | None,
     from tqdm import tqdm  # noqa: PLC0415
 
     from adamorph.model.checkpoint import DEFAULT_NAME  # noqa: PLC0415,F401
-    from adamorph.model.data import TrainingSet  # noqa: PLC0415
+    from adamorph.model.training_set import TrainingSet  # noqa: PLC0415
     from adamorph.dataset.format import check_registry  # noqa: PLC0415
     from adamorph.model.train import STATE_FILE, Trainer, load_train_config  # noqa: PLC0415
     from adamorph.robots.registry import registry_hash  # noqa: PLC0415

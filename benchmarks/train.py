@@ -18,7 +18,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from adamorph.model.data import FeatureStatistics
+from adamorph.model.training_set import FeatureStatistics
 from adamorph.model.network import AdaMorph, load_config
 from adamorph.model.train import Standardizer, TrainConfig, load_train_config, window_losses
 

@@ -53,7 +53,7 @@ TINY_CONFIG = Path(__file__).resolve().parent / "model" / "tiny.toml"
 @pytest.fixture(scope="session")
 def tiny_checkpoint(tiny_dataset, tmp_path_factory) -> Path:
     """A checkpoint of the tiny config trained for a few steps on ``tiny_dataset``."""
-    from adamorph.model.data import TrainingSet
+    from adamorph.model.training_set import TrainingSet
     from adamorph.model.network import load_config
     from adamorph.model.train import Trainer, load_train_config
 

@@ -1,5 +1,5 @@
 """The training set on disk: the contract between the labelling (``dataset.build``) and its
-readers (``model.data``, ``scoring``).
+readers (``model.training_set``, ``scoring``).
 
     DATASET/
       dataset.json     what the labels depend on: format + format_version, the robot registry

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from adamorph.errors import InputError
-from adamorph.model.data import FeatureStatistics
+from adamorph.model.training_set import FeatureStatistics
 from adamorph.model.network import AdaMorph, ModelConfig
 
 FORMAT = "adamorph-checkpoint"

@@ -31,7 +31,7 @@ import torch.distributed as dist
 
 from adamorph.model import losses
 from adamorph.model.checkpoint import export_checkpoint
-from adamorph.model.data import FeatureStatistics, TrainingSet, WindowSampler, split_clips, start_priors
+from adamorph.model.training_set import FeatureStatistics, TrainingSet, WindowSampler, split_clips, start_priors
 from adamorph.model.network import AdaMorph, ModelConfig, config_from_dict, load_config, read_config_file
 
 STATE_FILE = "state.pt"
@@ -151,7 +151,7 @@ class Trainer:
                  train_config: TrainConfig | None = None, registry_hash: str = "",
                  dataset_settings_hash: str = "", base=None, replace_robots: bool = False) -> None:
         """``base`` (a ``checkpoint.Checkpoint``): adapt it instead, training only the prompt
-        banks and heads of ``data``'s robots on all of ``data``'s clips (``model.adapt``)."""
+        banks and heads of ``data``'s robots on all of ``data``'s clips (``model.extend``)."""
         self.data = data
         self.run_dir = Path(run_dir)
         self.rank, self.world = _rank_world()
@@ -176,7 +176,7 @@ class Trainer:
             self.model = AdaMorph(cfg, dofs)
             parameters = list(self.model.parameters())
         else:
-            from adamorph.model.adapt import extend_model, trainable_parameters  # noqa: PLC0415
+            from adamorph.model.extend import extend_model, trainable_parameters  # noqa: PLC0415
 
             self.stats = FeatureStatistics(base.stats.x_mean, base.stats.x_std,  # the shared input space stays
                                            {**base.stats.y_mean, **self.stats.y_mean},

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from adamorph import geometry as geo
-from adamorph.model.data import TrainingSet, robot_targets
+from adamorph.model.training_set import TrainingSet, robot_targets
 from adamorph.dataset.build import build_dataset, clip_ids
 from adamorph.dataset.format import DatasetError, read_index
 from adamorph.motion.features import compute_features

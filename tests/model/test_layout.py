@@ -8,7 +8,7 @@ import sys
 
 def test_model_imports_no_teacher_no_mujoco_no_numba() -> None:
     code = ("import sys\n"
-            "import adamorph.model.network, adamorph.model.losses, adamorph.model.data, adamorph.model.train\n"
+            "import adamorph.model.network, adamorph.model.losses, adamorph.model.training_set, adamorph.model.train\n"
             "import adamorph.model.checkpoint, adamorph.model.infer\n"
             "bad = [m for m in sys.modules if m.split('.')[0] in ('mujoco', 'numba', 'mink')\n"
             "       or m.startswith(('adamorph.teacher', 'adamorph.dataset.build', 'adamorph.metrics'))]\n"

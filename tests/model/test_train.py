@@ -16,7 +16,7 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from adamorph.model.data import TrainingSet, split_clips, style_group
+from adamorph.model.training_set import TrainingSet, split_clips, style_group
 from adamorph.model.network import load_config
 from adamorph.model.train import TrainConfig, Trainer, load_train_config, lr_factor
 

@@ -37,7 +37,7 @@ def check_success(command: str, out: Path) -> list[str]:
         elif command in ("ik", "retarget"):
             read_robot_h5(out / "clip.h5")
         elif command == "dataset":
-            from adamorph.model.data import TrainingSet
+            from adamorph.model.training_set import TrainingSet
 
             TrainingSet.load(out / "dataset")
         elif command == "metrics":
