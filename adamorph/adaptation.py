@@ -107,9 +107,13 @@ def adapt_robot(robot: str, checkpoint: Checkpoint, output: Path, work: Path, co
         trainer.resume()
     trainer.run(on_step=on_step)
     info = trainer.info
-    info = replace(info, split={**info.split, f"adaptation_validation/{robot}": [p.stem for p in val_sources]})
+    # The checkpoint keeps naming the corpus dataset it was trained on (the next `adapt` finds its
+    # clips, both splits, there), not this robot's label folder.
+    info = replace(info, dataset=checkpoint.meta.get("dataset", info.dataset),
+                   dataset_settings_hash=checkpoint.meta.get("dataset_settings_hash", info.dataset_settings_hash),
+                   split={**info.split, f"adaptation_validation/{robot}": [p.stem for p in val_sources]})
     path = export_checkpoint(trainer.model, trainer.stats, info, output, steps=int(checkpoint.meta.get("steps", 0)),
                              extra={"train": checkpoint.meta.get("train", {}), "adapted": {**checkpoint.meta.get("adapted", {}),
-                                                robot: {"steps": trainer.step, "clips": len(train_sources),
+                                                robot: {"steps": trainer.step, "clips": len(train_sources), "labels": str(work / "train"),
                                                         "dof": model.dof, "settings": settings.__dict__}}})
     return path, trainer

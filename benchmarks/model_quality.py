@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -62,6 +63,10 @@ def main() -> None:
     ckpt = load_checkpoint(args.checkpoint)
     robots = ckpt.robots if args.robots == "all" else args.robots.split(",")
     ids = ckpt.meta["split"]["validation"]
+    labelled = [i for i in ids if (Path(args.dataset) / "clips" / f"{i}.h5").is_file()]
+    if len(labelled) < len(ids):  # e.g. the held-out clips `adapt` labelled for a new robot
+        print(f"{len(labelled)} of the {len(ids)} validation clips are labelled in {args.dataset}: scoring those")
+        ids = labelled
     if args.clips:
         ids = ids[:: max(1, len(ids) // args.clips)][: args.clips]
     start = time.perf_counter()

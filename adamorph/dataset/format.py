@@ -83,8 +83,11 @@ def read_settings(folder: Path) -> dict:
 
 def _differences(stored: dict, wanted: DatasetSettings) -> list[str]:
     now = wanted.to_json()
-    return [key for key in ("registry_hash", "robots", "fps", "load_options", "teacher_config")
-            if json.dumps(stored.get(key), sort_keys=True) != json.dumps(now[key], sort_keys=True)]
+    differ = [key for key in ("robots", "registry_hash", "fps", "load_options", "teacher_config")
+              if json.dumps(stored.get(key), sort_keys=True) != json.dumps(now[key], sort_keys=True)]
+    if "robots" in differ:  # the hash covers the robots' files, so it differs with them
+        differ = [key for key in differ if key != "registry_hash"]
+    return differ
 
 
 def read_index(folder: Path) -> dict:

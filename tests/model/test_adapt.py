@@ -40,6 +40,17 @@ def test_old_robots_are_bit_identical(adapted, walk_clip) -> None:
     assert new.meta["robots"][NEW]["joint_names"] and "adapted" in new.meta
 
 
+def test_adapted_checkpoint_still_names_the_corpus_dataset(adapted) -> None:
+    """A second `adapt` from the adapted checkpoint finds the corpus's clips (both splits) there."""
+    from adamorph.adaptation import choose_clips, corpus_sources
+
+    base, new, _ = adapted
+    assert new.meta["dataset"] == base.meta["dataset"]
+    assert new.meta["split"]["validation"] == base.meta["split"]["validation"]
+    train, validation = choose_clips(corpus_sources(new, None), new, AdaptSettings(train_clips=3, validation_clips=1))
+    assert train and validation
+
+
 def test_adaptation_lowers_the_new_robots_loss(adapted) -> None:
     history = adapted[2].history
     assert np.mean([h["inst"] for h in history[-10:]]) < 0.7 * np.mean([h["inst"] for h in history[:5]])

@@ -17,7 +17,7 @@ def test_shipped_checkpoint_covers_the_registry() -> None:
     assert default_checkpoint_path().stat().st_size <= 20 * 2**20
     trained = set(ckpt.robots)
     registered = {p.stem for p in robot_files()}
-    assert len(trained) >= 12 and trained <= registered
+    assert len(trained) >= 15 and trained == registered
     for robot in trained:
         assert tuple(ckpt.robot_info(robot)["joint_names"]) == get_robot(robot).joint_names
 
