@@ -110,7 +110,7 @@ def check_registry(folder: Path) -> dict:
     stored = read_settings(folder)
     current = registry_hash(stored.get("robots") or [])
     if stored.get("registry_hash") != current:
-        raise DatasetError(f"{Path(folder) / SETTINGS_FILE}: labelled with other robot files "
-                           f"(hash {str(stored.get('registry_hash'))[:12]}, now {current[:12]}); "
+        raise DatasetError(f"{Path(folder) / SETTINGS_FILE}: labelled with another robot registry (its robots' files differ: "
+                           f"hash {str(stored.get('registry_hash'))[:12]}, now {current[:12]}); "
                            f"rebuild the dataset, or set ADAMORPH_ROBOTS_DIR to the robot files it was built with")
     return stored

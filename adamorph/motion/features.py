@@ -101,22 +101,34 @@ def dead_reckon(linear_velocity: np.ndarray, angular_velocity: np.ndarray, fps: 
 GRAVITY_GAIN = 0.05
 
 
+def _filter(position: np.ndarray, rotation: np.ndarray, linear: np.ndarray, angular: np.ndarray,
+            gravity: np.ndarray, fps: float, gain: float) -> tuple[np.ndarray, np.ndarray]:
+    """Compiled: the scan is sequential in time, and numpy's per-call overhead on 3x3 arrays made
+    it most of a retarget's time (docs/model.md, "Speed")."""
+    def f64(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a, dtype=np.float64)
+
+    count, frames = linear.shape[:2]
+    out_position, out_rotation = np.empty((count, frames, 3)), np.empty((count, frames, 3, 3))
+    from adamorph.motion.filter_kernel import complementary_filter  # noqa: PLC0415 (numba on first use)
+
+    complementary_filter(f64(position), f64(rotation), f64(linear), f64(angular), f64(gravity), float(fps),
+                         float(gain), out_position, out_rotation)
+    return out_position, out_rotation
+
+
 def dead_reckon_step(position: np.ndarray, rotation: np.ndarray, linear_velocity: np.ndarray,
                      angular_velocity: np.ndarray, gravity: np.ndarray, fps: float,
                      gain: float = GRAVITY_GAIN) -> tuple[np.ndarray, np.ndarray]:
     """One frame of ``dead_reckon_with_gravity`` for a stack (..., 3) / (..., 3, 3) of roots."""
-    step = geo.so3_exp(np.asarray(angular_velocity, dtype=np.float64) / fps)
-    rotation = geo.orthonormalize(rotation @ step)
-    current = np.einsum("...ji,j->...i", rotation, GRAVITY_WORLD)
-    wanted = np.asarray(gravity, dtype=np.float64)
-    wanted = wanted / np.maximum(np.linalg.norm(wanted, axis=-1, keepdims=True), 1e-9)
-    axis = np.cross(wanted, current)
-    sin = np.linalg.norm(axis, axis=-1, keepdims=True)
-    angle = np.arctan2(sin, np.sum(wanted * current, axis=-1, keepdims=True))
-    correction = np.where(sin > 1e-12, axis / np.maximum(sin, 1e-12) * angle * gain, 0.0)
-    rotation = rotation @ geo.axis_angle_to_matrix(correction.reshape(-1, 3)).reshape(rotation.shape)
-    position = position + np.einsum("...ij,...j->...i", rotation, linear_velocity) / fps
-    return position, rotation
+    lead = np.shape(position)[:-1]
+
+    def rows(a: np.ndarray) -> np.ndarray:
+        return np.asarray(a, dtype=np.float64).reshape(-1, 1, 3)
+
+    new_position, new_rotation = _filter(np.reshape(position, (-1, 3)), np.reshape(rotation, (-1, 3, 3)),
+                                         rows(linear_velocity), rows(angular_velocity), rows(gravity), fps, gain)
+    return new_position.reshape(lead + (3,)), new_rotation.reshape(lead + (3, 3))
 
 
 def dead_reckon_with_gravity(linear_velocity: np.ndarray, angular_velocity: np.ndarray, gravity: np.ndarray,
@@ -124,11 +136,11 @@ def dead_reckon_with_gravity(linear_velocity: np.ndarray, angular_velocity: np.n
                              gain: float = GRAVITY_GAIN) -> tuple[np.ndarray, np.ndarray]:
     """Positions (T, 3) and rotations (T, 3, 3) from base-frame v, w and a projected gravity per
     frame (the complementary filter above); frame 0 is the start pose."""
-    num_frames = linear_velocity.shape[0]
-    rotation = np.empty((num_frames, 3, 3))
-    position = np.empty((num_frames, 3))
-    rotation[0], position[0] = start_rotation, start_position
-    for t in range(1, num_frames):
-        position[t], rotation[t] = dead_reckon_step(position[t - 1], rotation[t - 1], linear_velocity[t],
-                                                    angular_velocity[t], gravity[t], fps, gain)
+    position = np.empty((linear_velocity.shape[0], 3))
+    rotation = np.empty((linear_velocity.shape[0], 3, 3))
+    position[0], rotation[0] = start_position, start_rotation
+    if len(position) > 1:
+        steps = _filter(np.reshape(start_position, (1, 3)), np.reshape(start_rotation, (1, 3, 3)),
+                        linear_velocity[None, 1:], angular_velocity[None, 1:], gravity[None, 1:], fps, gain)
+        position[1:], rotation[1:] = steps[0][0], steps[1][0]
     return position, rotation
