@@ -22,7 +22,7 @@ from adamorph.motion.clip import HumanClip
 from adamorph.motion.features import compute_features, dead_reckon_with_gravity
 from adamorph.robots.trajectory import RobotTrajectory
 
-CHUNK_FRAMES = 512  # frames per causal pass: bounds memory on long clips
+CHUNK_FRAMES = 128  # attention cost grows with chunk x (chunk + context); per-call overhead below ~64 (docs/model.md)
 
 
 def human_features(clip: HumanClip) -> np.ndarray:

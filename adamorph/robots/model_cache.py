@@ -30,10 +30,13 @@ import re
 import secrets
 import sys
 import xml.etree.ElementTree as ET
+import zipfile
 import zlib
+from collections.abc import Callable
 from pathlib import Path
 
 import mujoco
+import numpy as np
 
 from adamorph.robots import assets, collada
 from adamorph.robots.assets import AssetError, ModelEdits, compile_model
@@ -226,3 +229,42 @@ def cached_compile(path: Path, fmt: str, root_body: str, package_dirs: dict[str,
         model = compile_model(path, fmt, root_body, package_dirs, add_free_joint, edits)
         store(folder, prefix, key, model)
     return model
+
+
+def cached_arrays(path: Path, fmt: str, root_body: str, package_dirs: dict[str, Path] | None,
+                  add_free_joint: bool, robot_file: Path | None, edits: ModelEdits,
+                  summarise: Callable[[mujoco.MjModel], dict[str, np.ndarray]]
+                  ) -> tuple[dict[str, np.ndarray], mujoco.MjModel | None]:
+    """``summarise(model)`` (plain arrays) through the cache, under the compiled model's key: a
+    warm start reads a few kB instead of the whole binary model (meshes and their trees are
+    most of it; Apollo's is 257 MB). On a miss the model is compiled (or loaded) and returned
+    too, else None."""
+    package_dirs = package_dirs or {}
+
+    def fresh() -> tuple[dict[str, np.ndarray], mujoco.MjModel]:
+        model = cached_compile(path, fmt, root_body, package_dirs, add_free_joint, robot_file, edits)
+        return summarise(model), model
+
+    folder = models_dir()
+    try:
+        slot, key = cache_key(path, fmt, root_body, package_dirs, add_free_joint, robot_file, edits)
+    except OSError:
+        return fresh()
+    if folder is None:
+        return fresh()
+    entry = folder / f"{_entry_prefix(Path(robot_file).stem if robot_file else Path(path).stem, slot)}{key}.npz"
+    try:
+        with np.load(entry, allow_pickle=False) as stored:
+            return {name: stored[name] for name in stored.files}, None
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError):  # missing or damaged: rebuilt below
+        pass
+    arrays, model = fresh()
+    temp = folder / f".{entry.name}.{secrets.token_hex(6)}.tmp"
+    try:
+        with open(temp, "wb") as handle:
+            np.savez(handle, **arrays)
+        os.replace(temp, entry)
+    except OSError:
+        with contextlib.suppress(OSError):
+            temp.unlink()
+    return arrays, model

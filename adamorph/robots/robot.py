@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, partial
 from pathlib import Path
 
 import mujoco
@@ -12,21 +13,32 @@ import numpy as np
 from adamorph.robots.assets import AssetError, fetch_network_model, locate_asset
 from adamorph.robots.kinematics import FKResult, forward_kinematics_full, jacobians
 from adamorph.robots.measure import standing_height
-from adamorph.robots.model_cache import cached_compile
+from adamorph.robots.model_cache import cached_arrays, cached_compile
 from adamorph.robots.spec import NETWORK_SOURCES, RobotSpec
-from adamorph.robots.tree import KinematicsError, KinematicTree, tree_from_model
+from adamorph.robots.tree import KinematicsError, KinematicTree, tree_from_arrays, tree_from_model, tree_to_arrays
 
 
 @dataclass(frozen=True, eq=False)
 class Robot:
+    """A robot file checked against its model. Kinematics (``tree``, ranges, size) come from a
+    small cached summary; the MuJoCo model itself (``model``: meshes, geoms, for collisions,
+    rendering and MuJoCo's FK) is loaded on first use."""
+
     spec: RobotSpec
-    model: mujoco.MjModel  # static; make your own MjData
+    load_model: Callable[[], mujoco.MjModel] = field(repr=False)
     tree: KinematicTree
     joint_ranges: np.ndarray  # (N, 2): the model's, narrowed by the file's joint_limits; unlimited: (-inf, inf)
     height: float  # metres, zero pose: top of the model minus the lowest foot contact point
     mass: float  # kg, all bodies
     map_body_ids: np.ndarray = field(repr=False)  # (M,) body ids for spec.body_map order
     foot_body_ids: np.ndarray = field(repr=False)  # (2,) left, right
+    qpos0: np.ndarray = field(repr=False)  # MuJoCo's qpos0 (the free root's entries included)
+    root_qpos_adr: int = 0  # where the free root joint's 7 values start in qpos
+
+    @cached_property
+    def model(self) -> mujoco.MjModel:
+        """The static MuJoCo model (make your own MjData); loaded from the model cache on first use."""
+        return self.load_model()
 
     @property
     def name(self) -> str:
@@ -112,9 +124,8 @@ class Robot:
 
     def qpos(self, root_pos: np.ndarray, root_quat_wxyz: np.ndarray, dof_pos: np.ndarray) -> np.ndarray:
         """MuJoCo qpos for one frame (for mj_kinematics, rendering, export)."""
-        q = self.model.qpos0.copy()
-        free = int(self.model.body_jntadr[self.tree.root_body])
-        adr = int(self.model.jnt_qposadr[free])
+        q = self.qpos0.copy()
+        adr = self.root_qpos_adr
         q[adr : adr + 3] = root_pos
         q[adr + 3 : adr + 7] = root_quat_wxyz
         q[self.tree.joint_qposadr] = dof_pos
@@ -137,14 +148,32 @@ def asset_path(spec: RobotSpec) -> tuple[Path, Path]:
     return path, root
 
 
+def _summarise(model: mujoco.MjModel, spec: RobotSpec) -> dict[str, np.ndarray]:
+    """What a robot needs of its compiled model, as plain arrays for the model cache."""
+    tree = tree_from_model(model)
+    dof_joint_ids = [model.joint(n).id for n in tree.joint_names]
+    limited = model.jnt_limited[dof_joint_ids].astype(bool)
+    free = int(model.body_jntadr[tree.root_body])
+    arrays = {f"tree_{k}": v for k, v in tree_to_arrays(tree).items()}
+    arrays.update(model_ranges=np.where(limited[:, None], model.jnt_range[dof_joint_ids], [-np.inf, np.inf]),
+                  mass=np.array(float(model.body_mass.sum())), qpos0=model.qpos0.copy(),
+                  root_qpos_adr=np.array(int(model.jnt_qposadr[free])))
+    names = tree.body_names
+    if all(f.body in names for f in spec.feet):  # else build_robot reports the missing body
+        foot_ids = np.array([names.index(f.body) for f in spec.feet])
+        arrays["height"] = np.array(standing_height(model, tree, foot_ids, np.array([[f.toe, f.heel] for f in spec.feet])))
+    return arrays
+
+
 def build_robot(spec: RobotSpec) -> Robot:
-    """Compile the model named by ``spec`` and check every name in the file against it."""
+    """Check every name in the robot file against its model; kinematics from the cached summary."""
     try:
         path, base = asset_path(spec)
         package_dirs = {k: base / v for k, v in spec.asset.package_dirs.items()}
-        model = cached_compile(path, spec.asset.format, spec.root_body, package_dirs, spec.asset.add_free_joint,
-                               robot_file=spec.source, edits=spec.asset.edits)
-        tree = tree_from_model(model)
+        compile_args = (path, spec.asset.format, spec.root_body, package_dirs, spec.asset.add_free_joint, spec.source,
+                        spec.asset.edits)
+        summary, compiled = cached_arrays(*compile_args, summarise=partial(_summarise, spec=spec))
+        tree = tree_from_arrays({k[len("tree_"):]: v for k, v in summary.items() if k.startswith("tree_")})
     except (AssetError, KinematicsError) as exc:
         raise spec.error(str(exc)) from exc
     if tree.body_names[tree.root_body] != spec.root_body:
@@ -160,9 +189,7 @@ def build_robot(spec: RobotSpec) -> Robot:
     for joint in spec.default_dof:
         if joint not in tree.joint_names:
             raise spec.error(f"default_dof: joint '{joint}' is not a hinge/slide joint of the model")
-    dof_joint_ids = [model.joint(n).id for n in tree.joint_names]
-    limited = model.jnt_limited[dof_joint_ids].astype(bool)
-    ranges = np.where(limited[:, None], model.jnt_range[dof_joint_ids], [-np.inf, np.inf])
+    ranges = summary["model_ranges"].copy()
     for joint, (lo, hi) in spec.joint_limits.items():
         # Narrowing only: the file keeps a retarget human-like (one bending direction for an
         # elbow the hardware can bend both ways) or gives limits to a model without any; it
@@ -179,14 +206,15 @@ def build_robot(spec: RobotSpec) -> Robot:
         lo, hi = ranges[tree.joint_names.index(joint)]
         if not lo <= value <= hi:
             raise spec.error(f"default_dof: {joint} = {value} outside its range [{lo}, {hi}]")
-    height = standing_height(model, tree, foot_ids, np.array([[f.toe, f.heel] for f in spec.feet]))
     return Robot(
         spec=spec,
-        model=model,
+        load_model=partial(cached_compile, *compile_args) if compiled is None else (lambda: compiled),
         tree=tree,
         joint_ranges=ranges,
-        height=height,
-        mass=float(model.body_mass.sum()),
+        height=float(summary["height"]),
+        mass=float(summary["mass"]),
         map_body_ids=map_ids,
         foot_body_ids=foot_ids,
+        qpos0=summary["qpos0"],
+        root_qpos_adr=int(summary["root_qpos_adr"]),
     )

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from adamorph.errors import InputError
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import mujoco
 import numpy as np
@@ -97,3 +97,26 @@ def tree_from_model(model: mujoco.MjModel) -> KinematicTree:
         ancestor=ancestor,
         under_root=under_root,
     )
+
+
+def tree_to_arrays(tree: KinematicTree) -> dict[str, np.ndarray]:
+    """The tree as plain arrays (``np.savez`` without pickles); ``tree_from_arrays`` inverts it."""
+    arrays = {f.name: np.asarray(getattr(tree, f.name)) for f in fields(tree)
+              if f.name not in ("body_names", "joint_names", "body_joints")}
+    arrays["body_names"] = np.array(tree.body_names, dtype=np.str_)
+    arrays["joint_names"] = np.array(tree.joint_names, dtype=np.str_)
+    arrays["body_joints_flat"] = np.array([k for joints in tree.body_joints for k in joints], dtype=np.int64)
+    arrays["body_joints_count"] = np.array([len(joints) for joints in tree.body_joints], dtype=np.int64)
+    return arrays
+
+
+def tree_from_arrays(arrays: dict[str, np.ndarray]) -> KinematicTree:
+    counts = arrays["body_joints_count"]
+    starts = np.concatenate([[0], np.cumsum(counts)])
+    flat = arrays["body_joints_flat"]
+    plain = {f.name: arrays[f.name] for f in fields(KinematicTree)
+             if f.name not in ("body_names", "joint_names", "body_joints", "root_body")}
+    return KinematicTree(body_names=tuple(str(n) for n in arrays["body_names"]),
+                         joint_names=tuple(str(n) for n in arrays["joint_names"]),
+                         body_joints=tuple(tuple(int(k) for k in flat[a:b]) for a, b in zip(starts[:-1], starts[1:])),
+                         root_body=int(arrays["root_body"]), **plain)

@@ -96,12 +96,33 @@ def test_corrupt_entry_is_rebuilt(damage, cache, compiles):
         data = bytearray(os.urandom(len(data)))
     entry.write_bytes(bytes(data))
     robot = build_robot(spec)
+    model = robot.model  # the MuJoCo model loads on first use
     assert len(compiles) == 2  # rebuilt
-    assert_same_model(robot.model, fresh_model(spec))
+    assert_same_model(model, fresh_model(spec))
     [rebuilt] = entries(cache)
     assert rebuilt.read_bytes() != bytes(data)
-    build_robot(spec)
+    assert build_robot(spec).model is not None
     assert len(compiles) == 2  # and the rebuilt entry is used again
+
+
+def test_warm_start_reads_the_summary_not_the_model(cache, compiles, monkeypatch):
+    spec = load_registry()["pal_talos"]
+    first = build_robot(spec)
+    qpos0 = first.model.qpos0
+    loads: list[str] = []
+    real_load = model_cache.load_cached
+    monkeypatch.setattr(model_cache, "load_cached", lambda *a: loads.append(a[1]) or real_load(*a))
+    second = build_robot(spec)
+    assert loads == [] and len(compiles) == 1  # kinematics, ranges and size from the summary alone
+    assert second.height == first.height and second.mass == first.mass
+    np.testing.assert_array_equal(second.qpos0, qpos0)
+    np.testing.assert_array_equal(second.tree.ancestor, first.tree.ancestor)
+    q = second.qpos(np.ones(3), np.array([1.0, 0, 0, 0]), np.full(second.dof, 0.1))
+    assert q.shape == (second.model.nq,) and len(loads) == 1  # the model itself loads on first use
+    [summary] = cache.glob("*.npz")
+    summary.write_bytes(b"not a zip")
+    assert build_robot(spec).height == first.height  # a damaged summary is rebuilt
+    assert len(compiles) == 1
 
 
 def test_unreadable_cache_folder_disables_caching(tmp_path, monkeypatch, compiles):
