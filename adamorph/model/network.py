@@ -184,10 +184,11 @@ class DecoderLayer(nn.Module):
         self.ff = feed_forward(cfg.d_model, cfg.ff_mult, cfg.dropout)
         self.drop = nn.Dropout(cfg.dropout)
 
-    def forward(self, h: torch.Tensor, c: torch.Tensor, prompt_kv: tuple[torch.Tensor, torch.Tensor],
-                past: tuple[torch.Tensor, torch.Tensor] | None, bias: torch.Tensor | None
-                ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
-        mod_self, mod_cross, mod_ff = self.modulation(c)
+    def forward(self, h: torch.Tensor, modulations: list[tuple[torch.Tensor, torch.Tensor]],
+                prompt_kv: tuple[torch.Tensor, torch.Tensor], past: tuple[torch.Tensor, torch.Tensor] | None,
+                bias: torch.Tensor | None) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        """``modulations``: this layer's ``Modulation`` of the pooled prompts (see ``RobotTerms``)."""
+        mod_self, mod_cross, mod_ff = modulations
         normed = ada_ln(h, mod_self)
         k_new, v_new = self.self_attn.keys_values(normed)
         k, v = (torch.cat([past[0], k_new], 2), torch.cat([past[1], v_new], 2)) if past else (k_new, v_new)
@@ -195,6 +196,20 @@ class DecoderLayer(nn.Module):
         h = h + self.drop(self.cross_attn(ada_ln(h, mod_cross), *prompt_kv))
         h = h + self.drop(self.ff(ada_ln(h, mod_ff)))
         return h, (k_new, v_new)
+
+
+@dataclass
+class RobotTerms:
+    """What the decoder needs of the robots' prompts, the same for every frame: per layer the
+    AdaLN (gamma, beta) and the cross-attention keys/values of the prompt tokens, rows
+    robot-major (R*N). Computed once per stream instead of once per decoded chunk."""
+
+    modulations: list[list[tuple[torch.Tensor, torch.Tensor]]]
+    prompt_kv: list[tuple[torch.Tensor, torch.Tensor]]
+    final_modulation: tuple[torch.Tensor, torch.Tensor]
+    # Inference only: the robots' output heads stacked (W1^T, b1, W2^T, b2; outputs padded to the
+    # widest), so that all heads run as two batched matmuls instead of two linears per robot.
+    stacked_heads: tuple[torch.Tensor, ...] | None = None
 
 
 @dataclass
@@ -207,6 +222,7 @@ class StreamState:
     encoder_kv: list[tuple[torch.Tensor, torch.Tensor] | None]
     decoder_kv: list[tuple[torch.Tensor, torch.Tensor] | None]
     robots: list[int]
+    terms: RobotTerms | None = None
     frames: int = 0
 
 
@@ -256,8 +272,21 @@ class AdaMorph(nn.Module):
         for layer in self.encoder:  # prompt tokens attend to each other only: motion-independent
             prefix, kv = layer(prefix, None, None)
             prefix_kv.append(kv)
+        robots = self.robot_index(robots)
         return StreamState(prefix_kv=prefix_kv, encoder_kv=[None] * len(self.encoder),
-                           decoder_kv=[None] * len(self.decoder), robots=self.robot_index(robots))
+                           decoder_kv=[None] * len(self.decoder), robots=robots,
+                           terms=self.robot_terms(robots, betas.shape[0]))
+
+    def robot_terms(self, robots: list[int], n: int) -> RobotTerms:
+        """The prompt-derived constants of ``robots`` for N subjects (rows robot-major)."""
+        prompts = torch.stack([self.robot_prompts[k] for k in robots])  # (R, Lp, d)
+        c = prompts.mean(dim=1).repeat_interleave(n, dim=0)  # (R*N, d): the pooled prompt c_k
+        prompt_kv = []
+        for layer in self.decoder:
+            pk, pv = layer.cross_attn.keys_values(prompts)  # (R, H, Lp, dh)
+            prompt_kv.append((pk.repeat_interleave(n, dim=0), pv.repeat_interleave(n, dim=0)))
+        return RobotTerms(modulations=[layer.modulation(c) for layer in self.decoder], prompt_kv=prompt_kv,
+                          final_modulation=self.final_modulation(c)[0])
 
     def _bias(self, start: int, new: int, past: int, prefix: int) -> torch.Tensor:
         query = torch.arange(start, start + new, device=self.slopes.device)
@@ -282,20 +311,35 @@ class AdaMorph(nn.Module):
         z = self.encoder_norm(h)  # (N, T, d); the prompt positions were never part of h
 
         robots = state.robots
-        r = len(robots)
-        prompts = torch.stack([self.robot_prompts[k] for k in robots])  # (R, Lp, d)
-        c = prompts.mean(dim=1).repeat_interleave(n, dim=0)  # (R*N, d) robot-major rows
-        h = z.repeat(r, 1, 1)
+        terms = state.terms or self.robot_terms(robots, n)
+        h = z.repeat(len(robots), 1, 1)
         bias = self._bias(state.frames, t, past, 0)
         for i, layer in enumerate(self.decoder):
-            pk, pv = layer.cross_attn.keys_values(prompts)  # (R, H, Lp, dh)
-            prompt_kv = (pk.repeat_interleave(n, dim=0), pv.repeat_interleave(n, dim=0))
             cached = state.decoder_kv[i]
-            h, kv = layer(h, c, prompt_kv, cached, bias)
+            h, kv = layer(h, terms.modulations[i], terms.prompt_kv[i], cached, bias)
             state.decoder_kv[i] = _trim(cached, kv, keep)
-        h = ada_ln(h, self.final_modulation(c)[0])
+        h = ada_ln(h, terms.final_modulation)
         state.frames += t
-        return [self.heads[k](h[j * n:(j + 1) * n]) for j, k in enumerate(robots)]
+        if torch.is_grad_enabled() or len(robots) == 1:
+            return [self.heads[k](h[j * n:(j + 1) * n]) for j, k in enumerate(robots)]
+        if terms.stacked_heads is None:
+            terms.stacked_heads = self._stack_heads(robots)
+        w1, b1, w2, b2 = terms.stacked_heads
+        y = torch.baddbmm(b2, F.gelu(torch.baddbmm(b1, h.reshape(len(robots), n * t, -1), w1)), w2)
+        return [y[j, :, :ROOT_DIM + self.robot_dofs[self.robot_names[k]]].reshape(n, t, -1)
+                for j, k in enumerate(robots)]
+
+    def _stack_heads(self, robots: list[int]) -> tuple[torch.Tensor, ...]:
+        widest = max(self.heads[k][2].out_features for k in robots)
+
+        def padded(t: torch.Tensor) -> torch.Tensor:  # (out, ...) -> (widest, ...)
+            return F.pad(t, (0, 0) * (t.dim() - 1) + (0, widest - t.shape[0]))
+
+        w1 = torch.stack([self.heads[k][0].weight.T for k in robots])
+        b1 = torch.stack([self.heads[k][0].bias[None] for k in robots])
+        w2 = torch.stack([padded(self.heads[k][2].weight).T for k in robots])
+        b2 = torch.stack([padded(self.heads[k][2].bias)[None] for k in robots])
+        return w1, b1, w2, b2
 
     def forward(self, x: torch.Tensor, betas: torch.Tensor, robots: list[str | int]) -> list[torch.Tensor]:
         """Whole windows: x (N, T, input_dim), betas (N, nb) -> per robot (N, T, 9 + N_k)."""
