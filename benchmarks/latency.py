@@ -1,6 +1,6 @@
 """Streaming latency: one `Retargeter.step` for all robots, p50 / p99 after warm-up.
 
-    python benchmarks/latency.py [--checkpoint CKPT] [--frames 600] [--no-ground]
+    python benchmarks/latency.py [--checkpoint CKPT] [--frames 600] [--no-ground] [--threads N] [--robots LIST]
 
 Feeds the shipped walk frame by frame (as a teleoperation loop would) and times every step
 after the first 30 (warm-up: allocations, the attention cache filling up).
@@ -26,13 +26,14 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=600)
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--no-ground", action="store_true")
+    parser.add_argument("--robots", default="all", help="'all' (the checkpoint's) or a comma list")
     args = parser.parse_args()
     if args.threads:
         import torch  # noqa: PLC0415
 
         torch.set_num_threads(args.threads)
     clip = load_motion(WALK)
-    streamer = Retargeter("all", clip.betas, clip.fps, args.checkpoint, ground=not args.no_ground,
+    streamer = Retargeter(args.robots, clip.betas, clip.fps, args.checkpoint, ground=not args.no_ground,
                           stature_m=clip.stature_m)
     times = []
     for k in range(args.frames):
