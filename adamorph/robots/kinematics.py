@@ -35,40 +35,44 @@ def forward_kinematics_full(
     tree: KinematicTree, root_pos: np.ndarray, root_quat_wxyz: np.ndarray, dof_pos: np.ndarray
 ) -> FKResult:
     """FK of every body for T frames: root_pos (T,3), root_quat_wxyz (T,4), dof_pos (T,N)."""
-    root_pos = np.asarray(root_pos, dtype=np.float64).reshape(-1, 3)
+    from adamorph.robots.fk_kernel import body_frames  # noqa: PLC0415 (numba on first use)
+
+    root_pos = np.ascontiguousarray(root_pos, dtype=np.float64).reshape(-1, 3)
     frames = root_pos.shape[0]
     root_rot = geo.quat_wxyz_to_matrix(np.asarray(root_quat_wxyz, dtype=np.float64).reshape(frames, 4))
     q = np.asarray(dof_pos, dtype=np.float64).reshape(frames, tree.ndof) - tree.joint_ref
-    sin, cos1 = np.sin(q), 1.0 - np.cos(q)
     nb, nj = tree.nbody, tree.ndof
-    pos: list[np.ndarray] = [np.zeros((frames, 3))] * nb
-    rot: list[np.ndarray] = [np.broadcast_to(np.eye(3), (frames, 3, 3))] * nb
-    axes = np.zeros((frames, nj, 3))
-    anchors = np.zeros((frames, nj, 3))
-    local_rot = geo.quat_wxyz_to_matrix(tree.body_quat)
-    for b in range(1, nb):
-        if b == tree.root_body:
-            # A free joint replaces the body's own offset (as in MuJoCo).
-            pos[b], rot[b] = root_pos, root_rot
-            continue
-        p = tree.parent[b]
-        xpos = pos[p] + _times_const(rot[p], tree.body_pos[b])
-        xrot = _times_const(rot[p], local_rot[b])
-        for k in tree.body_joints[b]:
-            axis_w = _times_const(xrot, tree.joint_axis[k])
-            axes[:, k] = axis_w
-            anchor = xpos + _times_const(xrot, tree.joint_anchor[k])
-            anchors[:, k] = anchor
-            if tree.joint_type[k] == HINGE:
-                # Rodrigues, R @ (I + s K + (1-c) K^2), with K constant per joint.
-                kk = _skew3(tree.joint_axis[k])
-                s_k, c_k = sin[:, k, None, None], cos1[:, k, None, None]
-                xrot = xrot + s_k * _times_const(xrot, kk) + c_k * _times_const(xrot, kk @ kk)
-                xpos = anchor - _times_const(xrot, tree.joint_anchor[k])
-            else:  # slide
-                xpos = xpos + axis_w * q[:, k, None]
-        pos[b], rot[b] = xpos, xrot
-    return FKResult(np.stack(pos, 1), np.stack(rot, 1), axes, anchors)
+    pos, rot = np.empty((frames, nb, 3)), np.empty((frames, nb, 3, 3))
+    axes, anchors = np.zeros((frames, nj, 3)), np.zeros((frames, nj, 3))
+    body_frames(*_kernel_layout(tree), root_pos, np.ascontiguousarray(root_rot), np.ascontiguousarray(q),
+                pos, rot, axes, anchors)
+    return FKResult(pos, rot, axes, anchors)
+
+
+def _kernel_layout(tree: KinematicTree) -> tuple:
+    """The tree as the flat arrays ``fk_kernel.body_frames`` takes (kept per tree object)."""
+    cached = _LAYOUTS.get(id(tree))
+    if cached is not None and cached[0] is tree:
+        return cached[1]
+    counts = np.array([len(j) for j in tree.body_joints], dtype=np.int64)
+    skew = np.array([_skew3(a) for a in tree.joint_axis]).reshape(-1, 3, 3)
+
+    def f64(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a, dtype=np.float64)
+
+    layout = (np.ascontiguousarray(tree.parent, dtype=np.int64), f64(tree.body_pos),
+              f64(geo.quat_wxyz_to_matrix(tree.body_quat)), int(tree.root_body),
+              np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+              np.array([k for j in tree.body_joints for k in j], dtype=np.int64),
+              np.ascontiguousarray(tree.joint_type == HINGE), f64(tree.joint_axis), f64(tree.joint_anchor),
+              f64(skew), f64(skew @ skew))
+    if len(_LAYOUTS) > 256:  # trees are few per process; this only bounds a pathological caller
+        _LAYOUTS.clear()
+    _LAYOUTS[id(tree)] = (tree, layout)
+    return layout
+
+
+_LAYOUTS: dict[int, tuple] = {}  # id(tree) -> (tree, layout); the tree is kept so the id stays its own
 
 
 def forward_kinematics(
