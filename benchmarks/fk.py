@@ -1,4 +1,4 @@
-"""Frames/s of the NumPy FK, torch FK (float32/float64) and a per-frame mujoco mj_kinematics loop.
+"""Frames/s of the batched FK (compiled, `robots.kinematics`), torch FK (float32/float64) and a per-frame mujoco mj_kinematics loop.
 
 Usage: python benchmarks/fk.py [--robot unitree_g1] [--frames 2000]
 """
@@ -47,7 +47,7 @@ def main() -> None:
             mujoco.mj_kinematics(robot.model, data)
 
     rates = {"mujoco mj_kinematics loop": _rate(mujoco_loop, frames)}
-    rates["numpy FK (all bodies)"] = _rate(lambda: robot.fk(root_pos, root_quat, dof, all_bodies=True), frames)
+    rates["batched FK (all bodies)"] = _rate(lambda: robot.fk(root_pos, root_quat, dof, all_bodies=True), frames)
     for dtype in (torch.float64, torch.float32):
         fk = robot.torch_fk(dtype)
         t_args = [torch.tensor(a, dtype=dtype) for a in (root_pos, root_quat, dof)]

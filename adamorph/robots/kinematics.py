@@ -1,7 +1,6 @@
-"""Batched forward kinematics and Jacobians in NumPy, vectorised over frames.
+"""Batched forward kinematics (compiled: ``fk_kernel``) and Jacobians in NumPy, over whole clips.
 
-The Python loop runs over bodies (tens), every operation inside is over all frames at once, so a
-whole clip costs about as much as one mujoco ``mj_kinematics`` call per body.
+The Jacobians are closed-form NumPy expressions over all frames, bodies and joints at once.
 """
 
 from __future__ import annotations
