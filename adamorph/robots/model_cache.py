@@ -267,4 +267,10 @@ def cached_arrays(path: Path, fmt: str, root_body: str, package_dirs: dict[str, 
     except OSError:
         with contextlib.suppress(OSError):
             temp.unlink()
+        return arrays, model
+    with contextlib.suppress(OSError):  # the slot's older summaries, as store() does for models
+        prefix = entry.name[: -len(f"{key}.npz")]
+        for old in os.scandir(folder):
+            if old.name.startswith(prefix) and old.name.endswith(".npz") and old.name != entry.name:
+                os.unlink(old.path)
     return arrays, model
