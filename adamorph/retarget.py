@@ -108,7 +108,7 @@ def seat_planted_feet(robot: Robot, traj: RobotTrajectory, planted: np.ndarray) 
 def ground_feet(robot: Robot, traj: RobotTrajectory, targets: TeacherTargets, pin_feet: bool = False) -> RobotTrajectory:
     """Seat the planted feet on the floor and lift what is below it; with ``pin_feet`` also stop
     planted points from sliding (off by default: it makes the root follow the predicted legs'
-    stride, which lowered the validation root-speed PCC median 0.93 -> 0.65, docs/model.md)."""
+    stride instead of the predicted root speed; measured in docs/model.md)."""
     planted = targets.planted_points()
     if pin_feet:
         traj = pin_planted_feet(robot, traj, planted)
@@ -150,8 +150,8 @@ class RobotFrame:
 
 class _FootProbe:
     """Height of a robot's lowest toe/heel point in one pose, by MuJoCo's C forward kinematics:
-    per frame it is about 50x faster than ``metrics.foot_points_world``'s numpy FK, which is
-    vectorised over frames and pays Python overhead per body."""
+    for a single frame it is several times faster than ``metrics.foot_points_world``, whose
+    batched FK pays its set-up per call (the streaming step runs this once per robot)."""
 
     def __init__(self, robot: Robot) -> None:
         import mujoco  # noqa: PLC0415

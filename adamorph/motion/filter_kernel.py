@@ -1,7 +1,9 @@
 """The complementary filter of ``motion.features.dead_reckon_with_gravity``, compiled (numba).
 
 Imported on first use only, so that `import adamorph.model` stays free of numba. Module-level
-functions, so that numba's on-disk cache holds them across processes.
+functions, so that numba's on-disk cache holds them across processes. The exp map and
+Gram-Schmidt are written out here because nopython code cannot call ``adamorph.geometry``
+(scipy/numpy); they follow its conventions (scipy's rotvec route, columns 0 and 1 kept).
 """
 
 from __future__ import annotations

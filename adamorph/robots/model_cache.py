@@ -237,7 +237,7 @@ def cached_arrays(path: Path, fmt: str, root_body: str, package_dirs: dict[str, 
                   ) -> tuple[dict[str, np.ndarray], mujoco.MjModel | None]:
     """``summarise(model)`` (plain arrays) through the cache, under the compiled model's key: a
     warm start reads a few kB instead of the whole binary model (meshes and their trees are
-    most of it; Apollo's is 257 MB). On a miss the model is compiled (or loaded) and returned
+    most of it: hundreds of MB for Apollo). On a miss the model is compiled (or loaded) and returned
     too, else None."""
     package_dirs = package_dirs or {}
 
